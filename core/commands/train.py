@@ -55,9 +55,11 @@ def load_training_data(action: str, data: str):
         from core.diffusion.standin_data import build_standin_shard
 
         return build_standin_shard(action)
-    from core.data.shard import load_dataset_dir
+    from core.data.mapped import open_dataset_dir
+    from core.diffusion.standin_data import POINTS
 
-    shard = load_dataset_dir(data)
+    # memory-mapped: a full synthetic split is several GB; the sampler sees POINTS points
+    shard = open_dataset_dir(data, max_points=POINTS)
     if shard.action != action:
         raise InputError(f"{data} holds {shard.action!r} motions, not {action!r}")
     return shard

@@ -115,10 +115,16 @@ def concatenate_shards(shards: list[InteractionShard]) -> InteractionShard:
     )
 
 
-def load_dataset_dir(directory: str | os.PathLike) -> InteractionShard:
-    """Every ``shard-*.npz`` of a dataset folder, joined in name order."""
+def dataset_files(directory: str | os.PathLike) -> list[Path]:
+    """The finished ``shard-*.npz`` files of a dataset folder, in name order."""
     files = sorted(Path(directory).glob("shard-*.npz"))
     files = [f for f in files if not f.name.endswith(".tmp.npz")]
     if not files:
         raise MotionFormatError(f"no dataset shards (shard-*.npz) in {os.fspath(directory)!r}")
-    return concatenate_shards([InteractionShard.load(f) for f in files])
+    return files
+
+
+def load_dataset_dir(directory: str | os.PathLike) -> InteractionShard:
+    """Every ``shard-*.npz`` of a dataset folder, joined in name order (in memory; for
+    large folders see ``core.data.mapped.open_dataset_dir``)."""
+    return concatenate_shards([InteractionShard.load(f) for f in dataset_files(directory)])

@@ -91,6 +91,9 @@ class SamplingDefaults:
     start_distance: float = DEFAULT_START_DISTANCE_M   # default start, metres in front of the object
 
 
+MEDOID_SAMPLE = 2000  # first poses compared pairwise for the default start pose
+
+
 class StartPose(nn.Module):
     """The standing pose a generated motion starts from: (22, 3, 3) local rotations of a
     typical first frame of the training motions (root facing +Y) and its lowest foot
@@ -105,14 +108,20 @@ class StartPose(nn.Module):
 
     @classmethod
     def from_shard(cls, shard) -> "StartPose":
-        """The medoid of the training motions' first poses (by joint positions)."""
-        pos = shard.states[:, 0, :66].reshape(len(shard), 22, 3)
-        flat = pos.reshape(len(shard), -1)
+        """The medoid of the training motions' first poses (by joint positions); of a
+        seeded sample of ``MEDOID_SAMPLE`` of them for a large dataset (all pairs)."""
+        n = len(shard)
+        rows = np.arange(n)
+        if n > MEDOID_SAMPLE:
+            rows = np.sort(np.random.default_rng(0).choice(n, MEDOID_SAMPLE, replace=False))
+        first = np.asarray(shard.states[rows, 0])
+        pos = first[:, :66].reshape(len(rows), 22, 3)
+        flat = pos.reshape(len(rows), -1)
         d = ((flat[:, None] - flat[None]) ** 2).sum(-1)
         i = int(np.argmin(d.sum(1)))
         from core.motion.pose_state import rotations_from_pose_state
 
-        rot = rotations_from_pose_state(torch.from_numpy(shard.states[i, :1]).double())[0]
+        rot = rotations_from_pose_state(torch.from_numpy(first[i][None]).double())[0]
         return cls(rot.float(), float(pos[i, list(FOOT_JOINTS), 2].min()))
 
     def state(self, skeleton: Skeleton) -> torch.Tensor:

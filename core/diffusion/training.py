@@ -152,8 +152,17 @@ def run_training(
     return losses
 
 
-def normalization_for(shard: InteractionShard) -> NormalizationStats:
-    return NormalizationStats.from_states(shard.states)
+NORMALIZATION_SAMPLE = 4096  # motions; more than that adds nothing to the statistics
+
+
+def normalization_for(shard, seed: int = 0) -> NormalizationStats:
+    """Per-channel statistics of the training motions: all of them for a small dataset,
+    a seeded sample of ``NORMALIZATION_SAMPLE`` motions for a large (mapped) one."""
+    n = len(shard)
+    if n <= NORMALIZATION_SAMPLE:
+        return NormalizationStats.from_states(shard.states[np.arange(n)])
+    rows = np.sort(np.random.default_rng(seed).choice(n, NORMALIZATION_SAMPLE, replace=False))
+    return NormalizationStats.from_states(shard.states[rows])
 
 
 def train_denoiser(
@@ -167,23 +176,25 @@ def train_denoiser(
     """Train M_theta on a dataset (the paper's L2, object dropout for CFG)."""
     dist_info = dist_info or init_distributed()
     torch.manual_seed(config.seed)  # the same initial weights on every rank
-    stats = normalization_for(shard)
+    stats = normalization_for(shard, config.seed)
     model = Denoiser(model_config, stats.mean, stats.std)
     schedule = NoiseSchedule(model_config.num_train_steps)
     abar = schedule.alphas_cumprod().float()
-    x_all = model.normalize(torch.from_numpy(shard.states).float())
     n = len(shard)
+    state_shape = tuple(shard.states.shape[1:])
 
     def loss_for_step(m: nn.Module, step: int, part: slice) -> torch.Tensor:
         g = torch.Generator().manual_seed(config.seed * 7919 + step)
         b = config.batch_size
         rows = torch.randint(0, n, (b,), generator=g)
         k = torch.randint(0, model_config.num_train_steps, (b,), generator=g)
-        noise = torch.randn((b,) + x_all.shape[1:], generator=g)
+        noise = torch.randn((b,) + state_shape, generator=g)
         drop = torch.rand(b, generator=g) < model_config.cond_dropout
         rows, k, noise, drop = rows[part], k[part], noise[part], drop[part]
         cond = conditions_from_shard(shard, rows.numpy())
-        return denoiser_loss(m, x_all[rows], k, noise, abar, cond, drop)
+        # rows are read (and normalised) per batch: a memory-mapped dataset never loads whole
+        x0 = model.normalize(torch.from_numpy(shard.states[rows.numpy()]).float())
+        return denoiser_loss(m, x0, k, noise, abar, cond, drop)
 
     losses = run_training(model, loss_for_step, config, out_dir, dist_info, log)
     if out_dir is not None and dist_info.is_main:

@@ -34,6 +34,7 @@ from core.field.pose import simplified_last_pose, to_object_frame
 class FieldTrainConfig:
     train: TrainConfig = dc_field(default_factory=lambda: TrainConfig(lr=5e-5, one_cycle=True, weight_decay=0.0))
     levels: int = 8                  # noise levels per motion in the bank
+    bank_motions: int = 4000         # motions (seeded sample) the bank is built from; 0 = all
     max_turn: float = math.pi        # radians, about the vertical through the root
     max_shift: float = 0.6           # metres on the floor
     max_lift: float = 0.1            # metres up or down
@@ -49,27 +50,57 @@ class FieldBank:
     rows: torch.Tensor
 
 
-def valid_poses(shard: InteractionShard) -> torch.Tensor:
-    """(N, 23, 3) each motion's simplified last pose in its object's canonical frame."""
-    states = torch.from_numpy(shard.states).double()
-    pose = simplified_last_pose(states, torch.from_numpy(shard.offsets).double(), shard.fps)
-    return to_object_frame(pose, torch.from_numpy(shard.object_pose).double()).float()
+def valid_poses(shard: InteractionShard, rows=None, chunk: int = 512) -> torch.Tensor:
+    """(R, 23, 3) the simplified last pose of each motion in ``rows`` (default all) in
+    its object's canonical frame. Read ``chunk`` motions at a time (the root path is
+    integrated over every frame, so whole motions are needed; a mapped dataset must not
+    be read at once)."""
+    rows = np.arange(len(shard)) if rows is None else np.asarray(rows, dtype=np.int64)
+    out = []
+    for start in range(0, len(rows), chunk):
+        r = rows[start:start + chunk]
+        states = torch.from_numpy(np.asarray(shard.states[r])).double()
+        pose = simplified_last_pose(states, torch.from_numpy(shard.offsets[r]).double(), shard.fps)
+        out.append(to_object_frame(pose, torch.from_numpy(shard.object_pose[r]).double()).float())
+    return torch.cat(out) if out else torch.zeros(0, 23, 3)
+
+
+def distinct_poses(poses: torch.Tensor, tolerance: float = 1e-3) -> torch.Tensor:
+    """(N, 23, 3) -> (M, 23, 3) without repeats (every point within ``tolerance``
+    metres), in first-seen order: the synthetic datasets end thousands of motions in the
+    same few anchor poses."""
+    keep, left = [], torch.ones(len(poses), dtype=torch.bool)
+    while bool(left.any()):  # one pass per distinct pose: cheap, there are few
+        i = int(left.nonzero()[0])
+        keep.append(i)
+        near = (poses - poses[i]).norm(dim=-1).amax(dim=-1) <= tolerance
+        left &= ~near
+    return poses[keep]
+
+
+def bank_rows(n: int, count: int, seed: int) -> np.ndarray:
+    """The motions a bank is built from: all of them, or a seeded sample of ``count``."""
+    if count <= 0 or n <= count:
+        return np.arange(n)
+    return np.sort(np.random.default_rng(seed).choice(n, count, replace=False))
 
 
 @torch.no_grad()
-def build_bank(shard: InteractionShard, denoiser: Denoiser, levels: int, seed: int, batch: int = 64) -> FieldBank:
-    """Noise every motion to ``levels`` random steps, denoise once, keep the last poses."""
+def build_bank(shard: InteractionShard, denoiser: Denoiser, levels: int, seed: int, batch: int = 64,
+               motions: int = 0) -> FieldBank:
+    """Noise each motion (all, or a seeded sample of ``motions``) to ``levels`` random
+    steps, denoise once, keep the last poses."""
     g = torch.Generator().manual_seed(seed)
     k_total = denoiser.config.num_train_steps
     abar = NoiseSchedule(k_total).alphas_cumprod().float()
-    n = len(shard)
-    rows = torch.arange(n).repeat_interleave(levels)
-    valid = valid_poses(shard)
+    chosen = torch.from_numpy(bank_rows(len(shard), motions, seed))
+    rows = chosen.repeat_interleave(levels)
+    valid = valid_poses(shard, chosen.numpy()).repeat_interleave(levels, dim=0)
     invalid = []
     denoiser.eval()
     for start in range(0, len(rows), batch):
         r = rows[start:start + batch]
-        x0 = denoiser.normalize(torch.from_numpy(shard.states[r.numpy()]).float())
+        x0 = denoiser.normalize(torch.from_numpy(np.asarray(shard.states[r.numpy()])).float())
         k = torch.randint(0, k_total, (len(r),), generator=g)
         a = abar[k][:, None, None]
         x_t = a.sqrt() * x0 + (1 - a).sqrt() * torch.randn(x0.shape, generator=g)
@@ -77,7 +108,7 @@ def build_bank(shard: InteractionShard, denoiser: Denoiser, levels: int, seed: i
         states = denoiser.denormalize(denoiser(x_t, k, cond))
         pose = simplified_last_pose(states, cond.offsets, shard.fps)
         invalid.append(to_object_frame(pose, cond.object_pose))
-    return FieldBank(torch.cat(invalid), valid[rows], rows)
+    return FieldBank(torch.cat(invalid), valid, rows)
 
 
 def random_rigid(pose: torch.Tensor, config: FieldTrainConfig, g: torch.Generator) -> torch.Tensor:
@@ -108,12 +139,14 @@ def train_field(
 ):
     """Train a field (``field_config=None``: the non-parametric nearest-anchor field)."""
     if field_config is None:
-        return NearestAnchorField(valid_poses(shard))
+        return NearestAnchorField(distinct_poses(valid_poses(shard)))
     dist_info = dist_info or init_distributed()
-    bank = build_bank(shard, denoiser, config.levels, config.train.seed)
+    bank = build_bank(shard, denoiser, config.levels, config.train.seed, motions=config.bank_motions)
     torch.manual_seed(config.train.seed)
     field = InteractionField(field_config)
-    points = torch.from_numpy(shard.object_points[shard.object_index]).float()
+    # the field sees only its first config.points points: gather those per batch
+    table = torch.from_numpy(np.ascontiguousarray(shard.object_points[:, : field_config.points])).float()
+    object_of = torch.from_numpy(shard.object_index)
     m = len(bank.rows)
 
     def loss_for_step(model, step: int, part: slice) -> torch.Tensor:
@@ -123,7 +156,7 @@ def train_field(
         x = random_rigid(bank.invalid[idx], config, g)
         target = bank.valid[idx] - x
         x, target, idx = x[part], target[part], idx[part]
-        return model(x, target, points[bank.rows[idx]])  # forward = the L1 loss (DDP-friendly)
+        return model(x, target, table[object_of[bank.rows[idx]]])  # forward = the L1 loss (DDP-friendly)
 
     run_training(field, loss_for_step, config.train, out_dir, dist_info, log)
     return field.eval()
@@ -131,7 +164,7 @@ def train_field(
 
 def field_errors(field, bank: FieldBank, shard: InteractionShard) -> dict[str, float]:
     """Mean error of X + F(X) against Y on a bank (metres, per pose point)."""
-    points = torch.from_numpy(shard.object_points[shard.object_index]).float()[bank.rows]
+    points = torch.from_numpy(shard.object_points[shard.object_index[bank.rows.numpy()]]).float()
     with torch.no_grad():
         pred = field.predict(bank.invalid, points)
     if pred.ndim == 1:
