@@ -12,6 +12,7 @@ import json
 import resource
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -25,8 +26,7 @@ def peak_rss_mb() -> float:
 
 
 def main(argv=None) -> int:
-    from core.commands.eval import evaluate, make_test_scenes
-    from core.commands.train import load_training_data
+    from core.evaluation.protocol import EvalSettings, evaluate_scenes, summary_row
     from core.diffusion.generate import GenerationRequest, generate_interaction, load_models
     from core.diffusion.standin_data import Box, box_mesh
 
@@ -34,7 +34,7 @@ def main(argv=None) -> int:
     p.add_argument("--action", choices=("sit", "lift"), default="sit")
     p.add_argument("--scenes", type=int, default=3)
     p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--data", default="standin")
+    p.add_argument("--data", type=Path, default=None, help="dataset split for the scenes (default: library objects)")
     p.add_argument("--skip-paper", action="store_true")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
@@ -55,14 +55,17 @@ def main(argv=None) -> int:
            "generate_interaction_10_candidates_s": walls, "peak_rss_mb_after_defaults": rss_default}
 
     # 2. metric rows on the same scenes: defaults vs the paper's protocol
-    shard = load_training_data(args.action, args.data)
-    scenes = make_test_scenes(args.action, shard, args.scenes, 0)
-    fast = evaluate(args.action, models, scenes, 10, 0, d.steps, d.guidance, d.cfg)["best"]
+    from core.commands.eval import make_scenes
+
+    scenes = make_scenes(args.action, args.scenes, 0, args.data, models)
+    settings = EvalSettings(samples=10, steps=d.steps, alpha=d.guidance, cfg=d.cfg, scenes_per_batch=1)
+    fast = summary_row(evaluate_scenes(models.denoiser, models.field, scenes, args.action, settings))
     out["defaults_row"] = fast
     if not args.skip_paper:
-        paper = evaluate(args.action, models, scenes, 10, 0, d.steps, d.guidance, d.cfg, gradient="input", ancestral=True)["best"]
+        paper_settings = EvalSettings(**{**asdict(settings), "gradient": "input", "ancestral": True})
+        paper = summary_row(evaluate_scenes(models.denoiser, models.field, scenes, args.action, paper_settings))
         out["paper_row"] = paper
-        out["paper_over_defaults_time_ratio"] = paper["seconds"] / fast["seconds"]
+        out["paper_over_defaults_time_ratio"] = paper["seconds_per_scene"] / fast["seconds_per_scene"]
     out["peak_rss_mb"] = peak_rss_mb()
     if args.json:
         print(json.dumps(out, indent=2))
@@ -70,11 +73,13 @@ def main(argv=None) -> int:
         print(f"{args.action}: generate_interaction, 10 candidates x 150 frames, {d.steps} DDIM steps, "
               f"{args.threads} threads: " + ", ".join(f"{w:.2f} s" for w in walls) + f"  (median {np.median(walls):.2f} s)")
         print(f"peak RSS after the defaults: {rss_default:.0f} MB; at the end: {out['peak_rss_mb']:.0f} MB")
-        cols = ["pct_d2o_le_2cm", "d2o_p95_m", "pct_pen_le_2cm", "foot_skate_m_s", "G", "seconds"]
-        print(f"{'':26}" + "".join(f"{c:>16}" for c in cols))
-        print(f"{'defaults (' + str(args.scenes) + ' scenes)':26}" + "".join(f"{fast[c]:16.3f}" for c in cols))
+        from core.commands.eval import format_table
+
+        table = {f"defaults ({args.scenes} scenes)": fast}
         if "paper_row" in out:
-            print(f"{'paper protocol':26}" + "".join(f"{out['paper_row'][c]:16.3f}" for c in cols))
+            table["paper protocol"] = out["paper_row"]
+        print(format_table(table))
+        if "paper_row" in out:
             print(f"time ratio paper / defaults: {out['paper_over_defaults_time_ratio']:.1f}x")
     return 0
 

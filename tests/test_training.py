@@ -165,14 +165,28 @@ def test_sample_command_writes_the_motion_format(weights_dir, tmp_path):
     assert main(["--action", "sit", "--mesh", str(big), "--weights", str(weights_dir), "--out", str(out)]) == 1
 
 
-def test_eval_metrics_and_tiny_evaluation(weights_dir):
-    from core.commands.eval import box_sdf, evaluate, make_test_scenes
+def test_tiny_evaluation_with_the_paper_metrics(weights_dir, tmp_path):
+    from core.commands.eval import main as eval_main
     from core.diffusion.generate import load_models
+    from core.evaluation.protocol import EvalSettings, evaluate_scenes, summary_row
+    from core.evaluation.scenes import scenes_from_library
 
-    boxes = [(np.zeros(3), np.ones(3))]
-    np.testing.assert_allclose(box_sdf(np.array([[0.0, 0, 0], [1.0, 0, 0], [0.5, 0, 0]]), boxes), [-0.5, 0.5, 0.0])
-    shard = tiny_shard()
-    scenes = make_test_scenes("sit", shard, 2, 0)
-    rows = evaluate("sit", load_models("sit", str(weights_dir)), scenes, 3, 0, 2, 0.1, 1.0)
-    assert set(rows) == {"best", "first"} and 0 <= rows["best"]["pct_d2o_le_2cm"] <= 100
-    assert rows["best"]["G"] <= rows["first"]["G"] + 1e-6
+    models = load_models("sit", str(weights_dir))
+    skel_offsets = tiny_shard().offsets[0]
+    scenes = scenes_from_library("sit", 2, tiny_shard().states[0, 0], skel_offsets, seed=0)
+    settings = EvalSettings(samples=3, steps=2, alpha=0.1, scenes_per_batch=1)
+    results = evaluate_scenes(models.denoiser, models.field, scenes, "sit", settings)
+    best, first = summary_row(results, "best"), summary_row(results, "first")
+    assert best["num_motions"] == 2 and 0 <= best["pct_d2o_within_2cm"] <= 100 and best["d2o_p95_m"] >= 0
+    assert best["G"] <= first["G"] + 1e-6
+    again = evaluate_scenes(models.denoiser, models.field, scenes, "sit", settings)
+    assert [r.best for r in again] == [r.best for r in results]  # seeded
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert eval_main(["--action", "sit", "--scenes", "1", "--samples", "2", "--steps", "2", "--weights",
+                          str(weights_dir), "--json"]) == 0
+    rows = json.loads(buf.getvalue())["rows"]
+    assert set(rows) == {"NIFTY (guided, best of N)", "guided, first candidate", "unguided (Cond. MDM)"}

@@ -1,0 +1,115 @@
+"""The evaluation protocol: sample every test scene, keep the best (and the first)
+candidate, score them with the paper's metrics (``core.metrics``: body surface against
+the object mesh).
+
+Rows of ``python -m core eval``: guided best-of-N (NIFTY), guided first candidate (do
+ten beat one?), unguided (alpha = 0, the same weights: "Cond. MDM"), and a row per field
+ablation. ``evaluate_scenes`` returns the per-scene metrics; ``summary_row`` turns them
+into the paper's columns.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+
+from core.evaluation.scenes import TestScene, scene_tensors
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    samples: int = 10            # candidates per scene
+    seed: int = 0
+    steps: int = 10              # DDIM steps (ignored when ancestral)
+    alpha: float = 0.5           # guidance strength (0 = unguided)
+    cfg: float = 1.0
+    gradient: str = "x0"         # "x0" (cheap) or "input" (the paper: through the denoiser)
+    ancestral: bool = False      # the paper's 1000-step ancestral sampling
+    scenes_per_batch: int = 10   # sampled together (memory)
+    penetration_method: str = "pseudonormal"
+
+
+@dataclass(frozen=True)
+class SceneResult:
+    """Metrics of the kept candidate(s) of one scene; seconds = its share of sampling."""
+
+    best: dict
+    first: dict
+    score_best: float
+    score_first: float
+    seconds: float
+
+
+def motion_in_object_frame(states: torch.Tensor, scene: TestScene, fps: float = 30.0):
+    """(F, 336) pose states (person canonical frame) -> ``Motion`` in the object's frame."""
+    from core.motion.motion import Motion
+    from core.motion.pose_state import motion_from_pose_state
+    from core.skeleton import Skeleton
+
+    rot, root = motion_from_pose_state(states.double()[None], fps)
+    rot, root = rot[0].numpy().copy(), root[0].numpy()
+    inv = np.linalg.inv(scene.object_pose)
+    rot[:, 0] = inv[:3, :3] @ rot[:, 0]
+    root = root @ inv[:3, :3].T + inv[:3, 3]
+    return Motion.from_matrices(rot, root, Skeleton(scene.offsets), fps)
+
+
+def _metrics(states: torch.Tensor, scene: TestScene, action: str, settings: EvalSettings) -> dict:
+    from core.metrics.evaluate import compute_metrics
+    from core.metrics.object_geometry import object_geometry
+
+    obj = object_geometry(scene.vertices, scene.faces)
+    m = compute_metrics(motion_in_object_frame(states, scene), action=action, obj=obj,
+                        penetration_method=settings.penetration_method)
+    return m.as_dict()
+
+
+def evaluate_scenes(denoiser, field, scenes: list[TestScene], action: str, settings: EvalSettings,
+                    log=None) -> list[SceneResult]:
+    """Sample every scene (``settings.samples`` candidates) and score the kept ones."""
+    from core.diffusion.conditions import Conditions
+    from core.diffusion.sampler import sample_guided
+    from core.diffusion.schedule import SamplingPlan
+    from core.guidance import FieldGuidance, GuidanceConfig
+
+    plan = SamplingPlan.ancestral() if settings.ancestral else SamplingPlan.ddim(steps=settings.steps)
+    guidance = FieldGuidance(field, GuidanceConfig(alpha=settings.alpha, gradient=settings.gradient))
+    n = settings.samples
+    out = []
+    for b, start in enumerate(range(0, len(scenes), settings.scenes_per_batch)):
+        batch = scenes[start:start + settings.scenes_per_batch]
+        points, pose, offsets, start_pose = (t.repeat_interleave(n, dim=0) for t in scene_tensors(batch))
+        cond = Conditions(points, pose, offsets, start_pose)
+        t0 = time.perf_counter()
+        res = sample_guided(denoiser, cond, plan, guidance, settings.cfg, len(batch) * n,
+                            torch.Generator().manual_seed(settings.seed * 1_000_003 + b))
+        seconds = (time.perf_counter() - t0) / len(batch)
+        scores = res.scores.reshape(len(batch), n)
+        for i, scene in enumerate(batch):
+            best = int(scores[i].argmin())
+            first = _metrics(res.states[i * n], scene, action, settings)
+            kept = first if best == 0 else _metrics(res.states[i * n + best], scene, action, settings)
+            out.append(SceneResult(kept, first, float(scores[i, best]), float(scores[i, 0]), seconds))
+        if log:
+            log(f"  {start + len(batch)}/{len(scenes)} scenes")
+    return out
+
+
+def summary_row(results: list[SceneResult], which: str = "best") -> dict:
+    """The paper's columns over the scenes for the kept ("best") or "first" candidate."""
+    from core.metrics.evaluate import MotionMetrics, summarize
+
+    metrics = []
+    for r in results:
+        d = dict(getattr(r, which))
+        d = {k: (math.nan if v is None else v) for k, v in d.items()}
+        metrics.append(MotionMetrics(**d))
+    s = summarize(metrics)
+    row = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in asdict(s).items()}
+    row["G"] = float(np.mean([r.score_best if which == "best" else r.score_first for r in results]))
+    row["seconds_per_scene"] = float(np.mean([r.seconds for r in results]))
+    return row
