@@ -35,6 +35,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=0, help="torch threads per process (0: torch's default)")
     p.add_argument("--checkpoint-every", type=int, default=100)
+    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu",
+                   help="cuda: train on the GPU (under torchrun: one GPU per process, NCCL)")
     # denoiser size
     p.add_argument("--d-model", type=int, default=192)
     p.add_argument("--layers", type=int, default=4)
@@ -82,7 +84,7 @@ def _run(args: argparse.Namespace) -> int:
             patch=args.patch, dropout=args.dropout,
         )
         config = TrainConfig(steps=args.steps, batch_size=args.batch, lr=args.lr or 1e-4, seed=args.seed,
-                             checkpoint_every=args.checkpoint_every, threads=args.threads)
+                             checkpoint_every=args.checkpoint_every, threads=args.threads, device=args.device)
         model, _ = train_denoiser(shard, model_config, config, args.out, dist_info=dist_info)
         if dist_info.is_main:
             from core.diffusion.generate import StartPose
@@ -103,7 +105,8 @@ def _run(args: argparse.Namespace) -> int:
     name = args.name or ("field" if args.kind == "offset" else f"field_{args.kind}")
     config = FieldTrainConfig(
         train=TrainConfig(steps=args.steps, batch_size=args.batch, lr=args.lr or 5e-5, one_cycle=True, seed=args.seed,
-                          checkpoint_every=args.checkpoint_every, threads=args.threads, weight_decay=0.0),
+                          checkpoint_every=args.checkpoint_every, threads=args.threads, weight_decay=0.0,
+                          device=args.device),
     )
     field = train_field(shard, denoiser, None if args.kind == "nearest_anchor" else FieldConfig(kind=args.kind),
                         config, args.out / name, dist_info=dist_info)

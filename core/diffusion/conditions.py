@@ -58,6 +58,10 @@ class Conditions:
     def to(self, dtype: torch.dtype) -> "Conditions":
         return Conditions(*(t.to(dtype) for t in self.tensors()))
 
+    def on(self, device: torch.device | str) -> "Conditions":
+        """The same conditions on another device."""
+        return Conditions(*(t.to(device) for t in self.tensors()))
+
     def with_object_pose(self, object_pose: torch.Tensor) -> "Conditions":
         return replace(self, object_pose=object_pose)
 

@@ -42,6 +42,7 @@ class TrainConfig:
     checkpoint_every: int = 200
     log_every: int = 50
     threads: int = 0                  # torch.set_num_threads per process; 0 = leave as is
+    device: str = "cpu"               # "cpu" or "cuda" (under torchrun: each rank its LOCAL_RANK GPU)
 
 
 @dataclass(frozen=True)
@@ -89,9 +90,12 @@ def run_training(
     """
     if config.threads:
         torch.set_num_threads(config.threads)
+    device = training_device(config)
+    module.to(device)
     model: nn.Module = module
     if dist_info.world > 1:
-        model = nn.parallel.DistributedDataParallel(module)
+        ids = [device.index] if device.type == "cuda" else None
+        model = nn.parallel.DistributedDataParallel(module, device_ids=ids)
     opt = torch.optim.AdamW(module.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     sched = (
         torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=config.lr, total_steps=config.steps)
@@ -100,7 +104,7 @@ def run_training(
     start, losses = 0, []
     ckpt = Path(out_dir) / "checkpoint.pt" if out_dir is not None else None
     if ckpt is not None and ckpt.exists():
-        state = torch.load(ckpt, map_location="cpu", weights_only=True)
+        state = torch.load(ckpt, map_location=device, weights_only=True)
         module.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         if sched is not None and "scheduler" in state:
@@ -155,6 +159,21 @@ def run_training(
 NORMALIZATION_SAMPLE = 4096  # motions; more than that adds nothing to the statistics
 
 
+def training_device(config: TrainConfig) -> torch.device:
+    """The device of this process: the CPU, or under torchrun the GPU of LOCAL_RANK."""
+    if config.device == "cpu":
+        return torch.device("cpu")
+    if config.device != "cuda":
+        raise ValueError(f"device must be 'cpu' or 'cuda', got {config.device!r}")
+    if not torch.cuda.is_available():
+        from core.errors import InputError
+
+        raise InputError("--device cuda asked for, but this torch build sees no CUDA GPU")
+    index = int(os.environ.get("LOCAL_RANK", "0"))
+    torch.cuda.set_device(index)
+    return torch.device("cuda", index)
+
+
 def normalization_for(shard, seed: int = 0) -> NormalizationStats:
     """Per-channel statistics of the training motions: all of them for a small dataset,
     a seeded sample of ``NORMALIZATION_SAMPLE`` motions for a large (mapped) one."""
@@ -191,12 +210,14 @@ def train_denoiser(
         noise = torch.randn((b,) + state_shape, generator=g)
         drop = torch.rand(b, generator=g) < model_config.cond_dropout
         rows, k, noise, drop = rows[part], k[part], noise[part], drop[part]
-        cond = conditions_from_shard(shard, rows.numpy())
+        dev = training_device(config)
+        cond = conditions_from_shard(shard, rows.numpy()).on(dev)
         # rows are read (and normalised) per batch: a memory-mapped dataset never loads whole
-        x0 = model.normalize(torch.from_numpy(shard.states[rows.numpy()]).float())
-        return denoiser_loss(m, x0, k, noise, abar, cond, drop)
+        x0 = model.normalize(torch.from_numpy(shard.states[rows.numpy()]).float().to(dev))
+        return denoiser_loss(m, x0, k.to(dev), noise.to(dev), abar.to(dev), cond, drop.to(dev))
 
     losses = run_training(model, loss_for_step, config, out_dir, dist_info, log)
+    model.cpu()  # weights are saved and used on the CPU
     if out_dir is not None and dist_info.is_main:
         with open(Path(out_dir) / "train_denoiser.json", "w") as f:
             json.dump({"model": asdict(model_config), "train": asdict(config), "samples": n,

@@ -25,7 +25,7 @@ from core.data.shard import InteractionShard
 from core.diffusion.conditions import conditions_from_shard
 from core.diffusion.denoiser import Denoiser
 from core.diffusion.schedule import NoiseSchedule
-from core.diffusion.training import DistInfo, TrainConfig, init_distributed, run_training
+from core.diffusion.training import DistInfo, TrainConfig, init_distributed, run_training, training_device
 from core.field.model import FieldConfig, InteractionField, NearestAnchorField
 from core.field.pose import simplified_last_pose, to_object_frame
 
@@ -156,10 +156,12 @@ def train_field(
         x = random_rigid(bank.invalid[idx], config, g)
         target = bank.valid[idx] - x
         x, target, idx = x[part], target[part], idx[part]
-        return model(x, target, table[object_of[bank.rows[idx]]])  # forward = the L1 loss (DDP-friendly)
+        dev = training_device(config.train)
+        points = table[object_of[bank.rows[idx]]]
+        return model(x.to(dev), target.to(dev), points.to(dev))  # forward = the L1 loss (DDP-friendly)
 
     run_training(field, loss_for_step, config.train, out_dir, dist_info, log)
-    return field.eval()
+    return field.cpu().eval()
 
 
 def field_errors(field, bank: FieldBank, shard: InteractionShard) -> dict[str, float]:
