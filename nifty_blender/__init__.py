@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import operators, panels, preferences, properties
+from . import operators, panels, preferences, preview, properties
 
 # One ordered list; unregistered in reverse (property groups before the classes that
 # point at them, panels last).
@@ -25,9 +25,11 @@ def register():
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     properties.register_properties()
+    preview.register()  # the viewport draw handler and the load_pre clean-up
 
 
 def unregister():
+    preview.unregister()  # drops the preview data, its timer and handlers: nothing leaks
     properties.unregister_properties()
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from . import retarget
+from . import foot_cleanup, retarget
 
 ACTIONS = ("sit", "lift")
 #: Which generator produces motions: "nifty" (core.diffusion, the product) or
@@ -274,6 +274,7 @@ class Inputs:
     threads: int = 0
     weights_dir: str | None = None
     character: Character | None = field(default=None, repr=False)
+    clean_up_feet: bool = True
 
 
 def scene_fps(scene) -> float:
@@ -309,6 +310,7 @@ def gather_inputs(context, settings, action: str, *, target=None, armature=None,
         push_to_nla=bool(settings.push_to_nla), bone_lengths=char.bone_lengths,
         device=prefs.get("device", "CPU"), threads=int(prefs.get("threads", 0)),
         weights_dir=prefs.get("weights_dir") or None, character=char,
+        clean_up_feet=bool(getattr(settings, "clean_up_feet", True)),
     )
 
 
@@ -413,14 +415,14 @@ class GenerationJob:
         if obj is None:
             raise input_error(f"the character '{i.armature_name}' was deleted during the generation")
         name = f"NIFTY {i.action.capitalize()} {i.target_name}"
-        return apply_motion(context, obj, motion, name, i.frame_start, i.push_to_nla, i.character)
+        return apply_motion(context, obj, motion, name, i.frame_start, i.push_to_nla, i.character,
+                            clean_up_feet=i.clean_up_feet)
 
 
-def feet_height_correction(char: Character, motion, positions: np.ndarray) -> np.ndarray:
-    """(F,) vertical shift that keeps the character's own feet at the motion's foot
-    heights: the rig's rest offsets differ a little from the skeleton the motion was made
-    for, so its lowest foot joint would float or sink by a few centimetres. Smoothed over
-    a few frames so that switching the lowest foot does not jitter."""
+def rig_joint_positions(char: Character, motion) -> np.ndarray:
+    """(F, 22, 3) joint positions of ``motion`` posed on the character's own skeleton
+    (its rest offsets, so its feet, not the motion skeleton's), with the motion's root
+    translation (world, metres)."""
     import torch
 
     sk = core("skeleton")
@@ -429,8 +431,20 @@ def feet_height_correction(char: Character, motion, positions: np.ndarray) -> np
                                    float(scale.mean()))
     rig_pos, _ = sk.forward_kinematics(torch.from_numpy(motion.rotation_matrices()),
                                        torch.from_numpy(motion.root_translation), offsets)
+    return rig_pos.numpy()
+
+
+def feet_height_correction(char: Character, motion, positions: np.ndarray,
+                           rig_pos: np.ndarray | None = None) -> np.ndarray:
+    """(F,) vertical shift that keeps the character's own feet at the motion's foot
+    heights: the rig's rest offsets differ a little from the skeleton the motion was made
+    for, so its lowest foot joint would float or sink by a few centimetres. Smoothed over
+    a few frames so that switching the lowest foot does not jitter."""
+    sk = core("skeleton")
+    if rig_pos is None:
+        rig_pos = rig_joint_positions(char, motion)
     feet = [j for j in sk.FOOT_JOINTS if char.alignment.mapped[j]]
-    dz = positions[:, feet, 2].min(1) - rig_pos.numpy()[:, feet, 2].min(1)
+    dz = positions[:, feet, 2].min(1) - rig_pos[:, feet, 2].min(1)
     kernel = np.ones(5) / 5
     padded = np.pad(dz, 2, mode="edge")
     return np.convolve(padded, kernel, mode="valid")
@@ -443,9 +457,10 @@ def _weights_for(weights_dir: str | None, action: str) -> str | None:
 
 
 def apply_motion(context, obj, motion, action_name: str, frame_start: int, push_to_nla: bool = False,
-                 char: Character | None = None):
+                 char: Character | None = None, clean_up_feet: bool = False):
     """Resample ``motion`` (a core Motion, world frame) to the scene's frame rate, retarget
-    it onto the armature ``obj`` and key it as a new Action. Returns (action, kept)."""
+    it onto the armature ``obj`` and key it as a new Action. Returns (action, kept).
+    ``clean_up_feet``: pin planted feet (see foot_cleanup; the last frame is kept)."""
     char = char or character(obj)
     fps = scene_fps(context.scene)
     motion = core("motion.resample").resample(motion, fps)
@@ -461,7 +476,13 @@ def apply_motion(context, obj, motion, action_name: str, frame_start: int, push_
     # rig's rest pose against those (the generator's skeletons have the template's).
     alignment = retarget.align_rest(char.rig.joint_rest, np.asarray(motion.skeleton.offsets))
     char = Character(char.obj, char.bone_map, char.rig, alignment, char.bone_lengths)
-    pelvis = pelvis + feet_height_correction(char, motion, positions)[:, None] * np.array([0.0, 0.0, 1.0])
+    rig_pos = rig_joint_positions(char, motion)
+    pelvis = pelvis + feet_height_correction(char, motion, positions, rig_pos)[:, None] * np.array([0.0, 0.0, 1.0])
+    if clean_up_feet:
+        # The character's joints as they will be keyed (its own skeleton on the final
+        # pelvis path): hold its planted toes still by leg IK; the last frame stays.
+        keyed = rig_pos - motion.root_translation[:, None] + pelvis[:, None]
+        world_rot = foot_cleanup.pin_feet(keyed, world_rot, fps).world_rot
     bases, location = retarget.pose_bases(char.rig, alignment, world_rot, pelvis)
     action, kept = retarget.key_action(obj, char.rig, bases, location, frame_start, action_name, push_to_nla,
                                        getattr(char.bone_map, "properties", None))
@@ -592,6 +613,24 @@ def _mocap_standin_steps(i: Inputs):
         yield _Step(s + 1, total)
     return StandInResult(tuple(motions), np.arange(len(motions), dtype=np.float64), 0,
                          tuple([i.front] * len(motions)))
+
+
+# --------------------------------------------------------------------------------------
+# The viewport preview's data (preview.py draws it; only numpy crosses over)
+
+
+def skeleton_parents() -> tuple[int, ...]:
+    """core's joint parents (-1 for the pelvis), for drawing skeletons."""
+    return tuple(int(p) for p in core("skeleton").PARENTS)
+
+
+def candidate_joints(result) -> np.ndarray:
+    """(C, F, 22, 3) float32 world joint positions of a generation's candidates (30 fps).
+    Candidates shorter than the longest (the stand-in's clips can be) are padded at the
+    start with their first pose, so all end together at the contact."""
+    joints = [np.asarray(m.joints(), dtype=np.float32) for m in result.motions]
+    frames = max(len(j) for j in joints)
+    return np.stack([np.pad(j, ((frames - len(j), 0), (0, 0), (0, 0)), mode="edge") for j in joints])
 
 
 # --------------------------------------------------------------------------------------

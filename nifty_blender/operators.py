@@ -10,8 +10,10 @@ import time
 import bpy
 from bpy.props import EnumProperty, IntProperty, StringProperty
 
+from . import preview
 from .preferences import get_preferences
 from .progress import progress
+from .properties import sync_user_map_dir
 
 # Seconds of sampler work per timer tick: short enough to keep the UI responsive.
 TICK_BUDGET_S = 0.08
@@ -46,6 +48,7 @@ def why_not_generate(context, action: str) -> str | None:
     if armature.library is not None or armature.data.library is not None:
         return f"'{armature.name}' is linked from a library: make a library override first"
     if settings.bone_map == "AUTO":
+        sync_user_map_dir(context)
         if retarget.detect_bone_map([b.name for b in armature.data.bones]) is None:
             return f"No bone map fits '{armature.name}': pick or save a Bone Map"
     return None
@@ -54,6 +57,7 @@ def why_not_generate(context, action: str) -> str | None:
 class _GenerateBase:
     bl_options = {"REGISTER", "UNDO"}
     action = "sit"
+    keys = True  # False: only fill the viewport preview (nothing in the scene changes)
 
     _job = None
     _timer = None
@@ -88,11 +92,18 @@ class _GenerateBase:
     def _finish(self, context, job) -> set:
         from . import bridge
 
+        if not self.keys:
+            LAST_JOB[0] = job
+            data = preview.show_job(context, job)
+            self.report({"INFO"}, f"Previewing {data.num_candidates} candidates ({job.seconds:.1f} s): "
+                                  "pick one in NIFTY > Preview and apply it")
+            return {"FINISHED"}
         try:
             action, kept = job.apply(context)
         except Exception as exc:  # noqa: BLE001 - filtered by _report_error
             return self._report_error(exc)
         LAST_JOB[0] = job
+        preview.show_job(context, job)
         wm = context.window_manager.nifty
         wm.last_action = action.name
         msg = f"Keyed '{action.name}' on '{job.inputs.armature_name}' ({job.seconds:.1f} s)"
@@ -192,37 +203,115 @@ class NIFTY_OT_generate_lift(_GenerateBase, bpy.types.Operator):
     action = "lift"
 
 
+class NIFTY_OT_preview_sit(_GenerateBase, bpy.types.Operator):
+    """Sample candidates of sitting on the target and show them in the viewport (keys nothing)"""
+
+    bl_idname = "nifty.preview_sit"
+    bl_label = "Preview Sit"
+    bl_options = {"REGISTER"}
+    action = "sit"
+    keys = False
+
+
+class NIFTY_OT_preview_lift(_GenerateBase, bpy.types.Operator):
+    """Sample candidates of lifting the target and show them in the viewport (keys nothing)"""
+
+    bl_idname = "nifty.preview_lift"
+    bl_label = "Preview Lift"
+    bl_options = {"REGISTER"}
+    action = "lift"
+    keys = False
+
+
+def _candidates_job():
+    """The job whose candidates can be applied: the previewed one, else the last one."""
+    job = preview.current_job() or LAST_JOB[0]
+    return job if job is not None and job.result is not None else None
+
+
 class NIFTY_OT_apply_candidate(bpy.types.Operator):
-    """Key another candidate of the last generation as a new Action"""
+    """Key a candidate of the last generation (the one previewed) as a new Action"""
 
     bl_idname = "nifty.apply_candidate"
     bl_label = "Apply Candidate"
     bl_options = {"REGISTER", "UNDO"}
 
-    index: IntProperty(name="Candidate", default=0, min=0)
+    index: IntProperty(name="Candidate", default=-1, min=-1,
+                       description="Which candidate (-1: the one chosen in the preview, else the best)")
 
     @classmethod
     def poll(cls, context):
-        if LAST_JOB[0] is None or LAST_JOB[0].result is None:
-            cls.poll_message_set("Generate first")
+        if _candidates_job() is None:
+            cls.poll_message_set("Generate or preview first")
             return False
         return True
 
     def execute(self, context):
         from . import bridge
 
-        job = LAST_JOB[0]
-        if self.index >= len(job.result.motions):
-            self.report({"ERROR"}, f"there are only {len(job.result.motions)} candidates")
+        job = _candidates_job()
+        data = preview.get()
+        index = self.index
+        if index < 0:
+            index = data.chosen if data is not None and data.job is job else job.result.best
+        if index >= len(job.result.motions):
+            n = len(job.result.motions)
+            self.report({"ERROR"}, f"there are only {n} candidates (0-{n - 1})")
             return {"CANCELLED"}
         try:
-            action, _ = job.apply(context, self.index)
+            action, _ = job.apply(context, index)
         except Exception as exc:  # noqa: BLE001
             if not bridge.is_user_error(exc):
                 raise
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        self.report({"INFO"}, f"Keyed candidate {self.index} as '{action.name}'")
+        if data is not None and data.job is job:
+            preview.choose(index)
+        LAST_JOB[0] = job
+        context.window_manager.nifty.last_action = action.name
+        self.report({"INFO"}, f"Keyed candidate {index} as '{action.name}'")
+        return {"FINISHED"}
+
+
+class NIFTY_OT_preview_pick(bpy.types.Operator):
+    """Highlight this candidate in the viewport (Apply keys it)"""
+
+    bl_idname = "nifty.preview_pick"
+    bl_label = "Pick Candidate"
+
+    index: IntProperty(name="Candidate", default=0, min=0)
+
+    @classmethod
+    def poll(cls, context):
+        if preview.get() is None:
+            cls.poll_message_set("Nothing is previewed")
+            return False
+        return True
+
+    def execute(self, context):
+        try:
+            preview.choose(self.index)
+        except IndexError:
+            self.report({"ERROR"}, f"there are only {preview.get().num_candidates} candidates")
+            return {"CANCELLED"}
+        return {"FINISHED"}
+
+
+class NIFTY_OT_clear_preview(bpy.types.Operator):
+    """Remove the candidates from the viewport (the keyed Action stays)"""
+
+    bl_idname = "nifty.clear_preview"
+    bl_label = "Clear Preview"
+
+    @classmethod
+    def poll(cls, context):
+        if preview.get() is None and not preview.is_scheduled():
+            cls.poll_message_set("Nothing is previewed")
+            return False
+        return True
+
+    def execute(self, context):
+        preview.clear()
         return {"FINISHED"}
 
 
@@ -323,17 +412,200 @@ class NIFTY_OT_save_bone_map(bpy.types.Operator):
             bones = {}
         m = retarget.BoneMap(name=self.name, bones={j: bones.get(j, "") for j in retarget.JOINT_NAMES},
                              description=f"Saved from '{arm.name}'")
-        path = os.path.join(prefs.bone_map_dir, bpy.path.clean_name(self.name) + ".json")
+        path = os.path.join(str(retarget.user_map_dir()), bpy.path.clean_name(self.name) + ".json")
         m.save_json(path)
         self.report({"INFO"}, f"Saved {path}: fill in the empty bone names, then pick '{self.name}' as Bone Map")
+        return {"FINISHED"}
+
+
+# --------------------------------------------------------------------------------------
+# The bone-map editor (rows on window_manager.nifty.bone_rows, one per NIFTY joint)
+
+
+def editor_rows(context) -> dict[str, str]:
+    """The editor's rows as our joint -> bone name ('' for none)."""
+    return {r.joint: r.bone for r in context.window_manager.nifty.bone_rows}
+
+
+def _fill_source_items(self, context):
+    from . import retarget
+
+    sync_user_map_dir(context)
+    items = [("AUTO", "Auto-detect", "The map detected from the bone names"),
+             ("EMPTY", "Empty", "Clear every row")]
+    try:
+        maps = retarget.load_bone_maps()
+    except Exception:  # a broken built-in map must not break the menu
+        maps = {}
+    for name, m in sorted(maps.items()):
+        items.append((name, name, m.description or name))
+    _FILL_ITEMS[:] = items
+    return _FILL_ITEMS
+
+
+_FILL_ITEMS: list = []  # kept alive for Blender (see properties._BONE_MAP_ITEMS)
+
+
+def _is_builtin(bone_map) -> bool:
+    from pathlib import Path
+
+    from . import retarget
+
+    return bool(bone_map.path) and Path(bone_map.path).resolve().parent == retarget.BUILTIN_MAP_DIR
+
+
+class _BoneMapEditorBase:
+    @classmethod
+    def poll(cls, context):
+        from . import bridge
+
+        if bridge.default_armature(context, context.scene.nifty) is None:
+            cls.poll_message_set("Pick a Character (an armature) first")
+            return False
+        return True
+
+    @staticmethod
+    def _armature(context):
+        from . import bridge
+
+        return bridge.default_armature(context, context.scene.nifty)
+
+
+class NIFTY_OT_bone_map_fill(_BoneMapEditorBase, bpy.types.Operator):
+    """Fill the bone-map editor for the character: auto-detected, from a map, or empty"""
+
+    bl_idname = "nifty.bone_map_fill"
+    bl_label = "Fill Bone Map"
+    bl_property = "source"
+
+    source: EnumProperty(name="From", items=_fill_source_items)
+
+    def execute(self, context):
+        from . import retarget
+
+        sync_user_map_dir(context)
+        arm = self._armature(context)
+        names = [b.name for b in arm.data.bones]
+        maps = retarget.load_bone_maps()
+        if self.source == "AUTO":
+            found = retarget.detect_bone_map(names, maps)
+            if found is None:
+                self.report({"ERROR"}, retarget.unmappable_message(arm.name, names, maps)
+                            + " Or fill the editor from the closest map, or Empty, and pick the bones by hand.")
+                return {"CANCELLED"}
+            bones, label = found.resolve(names), found.name
+        elif self.source == "EMPTY":
+            bones, label = {}, "nothing"
+        elif self.source in maps:
+            bones, label = maps[self.source].resolve(names), self.source
+        else:
+            self.report({"ERROR"}, f"the bone map '{self.source}' does not exist (any more)")
+            return {"CANCELLED"}
+        wm = context.window_manager.nifty
+        wm.bone_rows.clear()
+        for joint in retarget.JOINT_NAMES:
+            row = wm.bone_rows.add()
+            row.joint, row.bone = joint, bones.get(joint, "")
+        wm.bone_rows_armature = arm.name
+        if self.source not in ("AUTO", "EMPTY") and not _is_builtin(maps[self.source]):
+            wm.bone_map_name = self.source  # editing a preset: save it back under its name
+        elif wm.bone_map_name in ("", "My Rig"):
+            wm.bone_map_name = arm.name
+        empty = [j for j in retarget.JOINT_NAMES if j not in bones]
+        self.report({"INFO"}, f"Filled {len(bones)} of {len(retarget.JOINT_NAMES)} joints from {label}"
+                              + (f"; empty: {', '.join(empty)}" if empty else ""))
+        return {"FINISHED"}
+
+
+def _check_editor(context, arm):
+    from . import retarget
+
+    wm = context.window_manager.nifty
+    if len(wm.bone_rows) == 0 or wm.bone_rows_armature != arm.name:
+        raise retarget.RetargetError(
+            f"the bone-map editor has no rows for '{arm.name}': "
+            "fill it first (Fill From > Auto-detect, a map or Empty)")
+    return retarget.check_bone_rows(editor_rows(context), [b.name for b in arm.data.bones])
+
+
+class NIFTY_OT_bone_map_validate(_BoneMapEditorBase, bpy.types.Operator):
+    """Check the edited bone map: which joints are missing or share a bone"""
+
+    bl_idname = "nifty.bone_map_validate"
+    bl_label = "Check Bone Map"
+
+    def execute(self, context):
+        from . import retarget
+
+        arm = self._armature(context)
+        try:
+            check = _check_editor(context, arm)
+        except retarget.RetargetError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        if not check.ok:
+            self.report({"ERROR"}, f"Bone map for '{arm.name}': {check.message()}")
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Bone map for '{arm.name}': {check.message()}")
+        return {"FINISHED"}
+
+
+class NIFTY_OT_bone_map_save_edited(_BoneMapEditorBase, bpy.types.Operator):
+    """Save the edited bone map as a JSON preset (listed under Bone Map, used by Auto)"""
+
+    bl_idname = "nifty.bone_map_save_edited"
+    bl_label = "Save Edited Bone Map"
+
+    name: StringProperty(name="Name", default="", description="Preset name (empty: the editor's Preset Name)")
+
+    def execute(self, context):
+        import os
+
+        from . import bridge, retarget
+
+        sync_user_map_dir(context)
+        arm = self._armature(context)
+        name = (self.name or context.window_manager.nifty.bone_map_name).strip()
+        try:
+            check = _check_editor(context, arm)
+            if not check.ok:
+                raise retarget.RetargetError(
+                    f"not saved, the bone map for '{arm.name}' has problems: {check.message()}")
+            if not name:
+                raise retarget.RetargetError("give the preset a name (Preset Name)")
+            if name in {retarget.BoneMap.from_json(p).name for p in retarget.BUILTIN_MAP_DIR.glob("*.json")}:
+                raise retarget.RetargetError(f"'{name}' is a built-in bone map: save the preset under another name")
+            folder = retarget.user_map_dir()
+            if folder is None:
+                raise retarget.RetargetError("no preset folder: set the Cache folder in the add-on's preferences")
+            m = retarget.map_from_rows(name, editor_rows(context),
+                                       description=f"Made in the bone-map editor for '{arm.name}'")
+            # The rest pose must work with this map too (e.g. two joints on one head).
+            retarget.align_rest(retarget.read_rig_rest(arm, m).joint_rest, bridge.template_offsets())
+            path = os.path.join(str(folder), bpy.path.clean_name(name) + ".json")
+            m.save_json(path)
+        except Exception as exc:  # noqa: BLE001
+            if not bridge.is_user_error(exc) and not isinstance(exc, OSError):
+                raise
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Saved the bone map '{name}' to {path}; Bone Map > Auto now detects it "
+                              "(or pick it by name)")
         return {"FINISHED"}
 
 
 CLASSES = (
     NIFTY_OT_generate_sit,
     NIFTY_OT_generate_lift,
+    NIFTY_OT_preview_sit,
+    NIFTY_OT_preview_lift,
     NIFTY_OT_apply_candidate,
+    NIFTY_OT_preview_pick,
+    NIFTY_OT_clear_preview,
     NIFTY_OT_add_character,
     NIFTY_OT_add_object,
     NIFTY_OT_save_bone_map,
+    NIFTY_OT_bone_map_fill,
+    NIFTY_OT_bone_map_validate,
+    NIFTY_OT_bone_map_save_edited,
 )

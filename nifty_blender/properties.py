@@ -1,13 +1,17 @@
 """The add-on's settings: one namespaced group on the Scene (``scene.nifty``, saved with
 the file) and one runtime group on the WindowManager (``window_manager.nifty``: progress
-and status of a running generation, never saved, so a cancelled run leaves the scene
-exactly as it was)."""
+and status of a running generation, and the bone-map editor's rows; never saved, so a
+cancelled run or a half-edited map leaves the scene exactly as it was).
+
+The bone-map editor lives on the WindowManager, not the Scene: it is a scratch pad
+whose product is a JSON preset file (which every file and the batch runner can use),
+so the rows must not travel inside one .blend, dirty it or join its undo history."""
 
 from __future__ import annotations
 
 import bpy
-from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
-                       StringProperty)
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
+                       PointerProperty, StringProperty)
 
 FRONT_ITEMS = (
     ("AUTO", "Auto", "Let the model choose the side to approach from (all four are tried)"),
@@ -20,9 +24,21 @@ FRONT_ITEMS = (
 _BONE_MAP_ITEMS: list = []  # kept alive: Blender needs the strings to outlive the callback
 
 
+def sync_user_map_dir(context=None) -> None:
+    """Point retarget at the preferences' preset folder (so presets are listed/detected)."""
+    from . import retarget
+    from .preferences import get_preferences
+
+    try:
+        retarget.set_user_map_dir(get_preferences(context).bone_map_dir)
+    except Exception:  # drawing must never fail on a preferences problem
+        pass
+
+
 def _bone_map_items(self, context):
     from . import retarget
 
+    sync_user_map_dir(context)
     items = [("AUTO", "Auto", "Detect the rig from its bone names")]
     try:
         maps = retarget.load_bone_maps()
@@ -32,6 +48,13 @@ def _bone_map_items(self, context):
         items.append((name, name, m.description or name))
     _BONE_MAP_ITEMS[:] = items
     return _BONE_MAP_ITEMS
+
+
+def _sampling_changed(self, context):
+    # Live preview: regenerate (after a pause) when a sampling setting changes.
+    from . import preview
+
+    preview.on_setting_changed(self, context)
 
 
 def _is_mesh(self, obj):
@@ -60,15 +83,22 @@ class NiftySceneSettings(bpy.types.PropertyGroup):
     start_empty: PointerProperty(name="Start Empty", type=bpy.types.Object, poll=_is_empty)
     duration: FloatProperty(name="Duration", default=5.0, min=1.0, max=10.0, unit="TIME_ABSOLUTE",
                             description="Length of the motion in seconds (keyed at the scene's frame rate)")
-    candidates: IntProperty(name="Candidates", default=10, min=1, max=32,
+    candidates: IntProperty(name="Candidates", default=10, min=1, max=32, update=_sampling_changed,
                             description="Motions sampled in parallel; the best one is applied")
-    seed: IntProperty(name="Seed", default=0, min=0, description="Same seed, same motion")
-    steps: IntProperty(name="Steps", default=10, min=1, max=1000, soft_max=100,
+    seed: IntProperty(name="Seed", default=0, min=0, update=_sampling_changed,
+                      description="Same seed, same motion")
+    steps: IntProperty(name="Steps", default=10, min=1, max=1000, soft_max=100, update=_sampling_changed,
                        description="Sampler steps: more is better quality, fewer is faster")
-    guidance: FloatProperty(name="Guidance", default=1.0, min=0.0, soft_max=5.0,
+    guidance: FloatProperty(name="Guidance", default=1.0, min=0.0, soft_max=5.0, update=_sampling_changed,
                             description="How strongly the interaction field pulls the last pose onto the object (0: off)")
-    cfg: FloatProperty(name="CFG", default=1.0, min=0.0, soft_max=5.0,
+    cfg: FloatProperty(name="CFG", default=1.0, min=0.0, soft_max=5.0, update=_sampling_changed,
                        description="Classifier-free guidance scale: how much the object conditions the motion")
+    auto_preview: BoolProperty(name="Auto Preview", default=True,
+                               description="Regenerate the viewport preview (not the keys) when a sampling "
+                                           "setting changes")
+    clean_up_feet: BoolProperty(name="Clean Up Feet", default=True,
+                                description="When keying, hold planted feet still (leg IK); the final pose "
+                                            "is never changed")
     object_front: EnumProperty(name="Front", items=FRONT_ITEMS, default="AUTO",
                                description="Which way the object's front faces (drawn as an arrow)")
     push_to_nla: BoolProperty(name="Push to NLA", default=False,
@@ -77,14 +107,25 @@ class NiftySceneSettings(bpy.types.PropertyGroup):
     library_seed: IntProperty(name="Variant", default=0, min=0)
 
 
+class NiftyBoneMapRow(bpy.types.PropertyGroup):
+    """One row of the bone-map editor: a NIFTY joint and the armature bone it maps to."""
+
+    joint: StringProperty(name="Joint")
+    bone: StringProperty(name="Bone", description="The armature's bone for this joint (empty: none)")
+
+
 class NiftyRuntimeState(bpy.types.PropertyGroup):
     running: BoolProperty(default=False)
     progress: FloatProperty(name="Progress", default=0.0, min=0.0, max=1.0, subtype="FACTOR")
     status: StringProperty(default="")
     last_action: StringProperty(default="")
+    bone_rows: CollectionProperty(type=NiftyBoneMapRow)
+    bone_rows_armature: StringProperty(name="Editing", description="The armature the editor's rows are for")
+    bone_map_name: StringProperty(name="Preset Name", default="My Rig",
+                                  description="The name of the saved preset (and of its JSON file)")
 
 
-CLASSES = (NiftySceneSettings, NiftyRuntimeState)
+CLASSES = (NiftyBoneMapRow, NiftySceneSettings, NiftyRuntimeState)
 
 
 def register_properties():

@@ -207,6 +207,66 @@ def unmappable_message(armature_name: str, bone_names, maps: dict[str, BoneMap] 
 
 
 # --------------------------------------------------------------------------------------
+# Editing a bone map (the panel's editor: one row per joint)
+
+
+@dataclass(frozen=True)
+class MapCheck:
+    """What is wrong with a hand-edited map (joint -> bone rows) for an armature."""
+
+    missing: tuple[str, ...]              # required joints without a bone
+    duplicated: dict                      # bone -> the joints that all use it
+    unknown: dict                         # joint -> a bone name the armature lacks
+    unmapped: tuple[str, ...]             # optional joints left empty (allowed)
+
+    @property
+    def ok(self) -> bool:
+        return not (self.missing or self.duplicated or self.unknown)
+
+    def problems(self) -> list[str]:
+        """One sentence per problem, naming the joints (empty when ok)."""
+        out = []
+        if self.missing:
+            out.append(f"missing required joints: {', '.join(self.missing)}")
+        for bone, joints in sorted(self.duplicated.items()):
+            out.append(f"bone '{bone}' is used for {len(joints)} joints: {', '.join(joints)}")
+        if self.unknown:
+            out.append("not bones of this armature: " + ", ".join(f"{j} = '{b}'" for j, b in self.unknown.items()))
+        return out
+
+    def message(self) -> str:
+        if self.ok:
+            if not self.unmapped:
+                return "the bone map is complete"
+            return (f"the bone map is complete ({len(self.unmapped)} optional joints left empty: "
+                    f"{', '.join(self.unmapped)})")
+        return "; ".join(self.problems())
+
+
+def check_bone_rows(rows: dict, bone_names) -> MapCheck:
+    """Validate editor rows (our joint -> bone name, '' for none) against the armature's
+    bone names: required joints present, no bone used twice, every bone exists."""
+    names = set(bone_names)
+    used = {j: b for j, b in rows.items() if b}
+    missing = [j for j in REQUIRED_JOINTS if j not in used]
+    if not any(j in used for j in UPPER_BODY_JOINTS):
+        missing.append("head (or neck/spine)")
+    by_bone: dict[str, list[str]] = {}
+    for j in JOINT_NAMES:
+        if j in used:
+            by_bone.setdefault(used[j], []).append(j)
+    duplicated = {b: tuple(js) for b, js in by_bone.items() if len(js) > 1}
+    unknown = {j: used[j] for j in JOINT_NAMES if j in used and used[j] not in names}
+    unmapped = tuple(j for j in JOINT_NAMES if j not in used and j not in REQUIRED_JOINTS)
+    return MapCheck(tuple(missing), duplicated, unknown, unmapped)
+
+
+def map_from_rows(name: str, rows: dict, description: str = "") -> BoneMap:
+    """A BoneMap of the editor's rows (exact bone names, so no prefixes)."""
+    return BoneMap(name=name, bones={j: rows[j] for j in JOINT_NAMES if rows.get(j)}, description=description)
+
+
+# --------------------------------------------------------------------------------------
 # Rest-pose analysis (numpy only; the Blender data is read by read_rig_rest)
 
 
