@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The project's two commands (see README.md):
 #   ./nifty.sh demo   set everything up, then run the main job on the built-in defaults
-#   ./nifty.sh test   set everything up, then run the test suite
+#   ./nifty.sh test   set everything up (.venv/ and .venv-bpy5/), then run the test suite
+#   ./nifty.sh smoke-bpy5   set up .venv-bpy5/ (bpy 5.0 wheel), then smoke-test the add-on on it
 set -euo pipefail
 cd "$(dirname "$0")"
 
@@ -26,6 +27,30 @@ setup() {
     fi
 }
 
+# The Blender 5.0 smoke test's own venv: the same pinned core dependencies as .venv
+# (pyproject.toml, without the test extra) plus this bpy wheel.
+BPY5_VERSION=5.0.1
+
+setup_bpy5() {
+    local py="${PYTHON:-}"
+    if [ -z "$py" ]; then
+        if command -v python3.11 >/dev/null 2>&1; then py=python3.11; else py=python3; fi
+    fi
+    if [ ! -x .venv-bpy5/bin/python ]; then
+        "$py" -m venv .venv-bpy5
+    fi
+    # Reinstall only when the pinned dependencies (or the bpy pin) change.
+    local stamp=".venv-bpy5/.installed-$( (cat pyproject.toml; echo "bpy==$BPY5_VERSION") | sha256sum | cut -c1-16)"
+    if [ ! -f "$stamp" ]; then
+        .venv-bpy5/bin/python -m pip install -q --upgrade pip
+        local links=()
+        if [ -d /opt/wheels ]; then links=(--find-links /opt/wheels); fi
+        .venv-bpy5/bin/python -m pip install -q "${links[@]}" -e . "bpy==$BPY5_VERSION"
+        rm -f .venv-bpy5/.installed-*
+        touch "$stamp"
+    fi
+}
+
 case "${1:-}" in
     demo)
         setup
@@ -34,11 +59,19 @@ case "${1:-}" in
         ;;
     test)
         setup
+        # The Blender 5.0 smoke test (tests/test_bpy5_smoke.py) runs in .venv-bpy5/:
+        # ~75 s to make once (2 GB), then reused. NIFTY_NO_BPY5=1 leaves it out (skipped).
+        if [ -z "${NIFTY_NO_BPY5:-}" ]; then setup_bpy5; fi
         shift
         exec .venv/bin/python -m pytest -q "$@"
         ;;
+    smoke-bpy5)
+        setup_bpy5
+        shift
+        exec .venv-bpy5/bin/python scripts/bpy5_smoke.py "$@"
+        ;;
     *)
-        echo "usage: ./nifty.sh demo|test [args...]" >&2
+        echo "usage: ./nifty.sh demo|test|smoke-bpy5 [args...]" >&2
         exit 2
         ;;
 esac
