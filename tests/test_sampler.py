@@ -38,9 +38,6 @@ class RootTargetGuidance:
         return (end - torch.tensor([0.0, 2.0])).pow(2).sum(-1)
 
 
-ALPHA_INPUT = 3000.0
-
-
 def _run(model, cond, seed=0, **kw):
     args = dict(plan=SamplingPlan.ddim(steps=5), guidance=None, cfg_scale=1.0, num_samples=3)
     args.update(kw)
@@ -127,11 +124,37 @@ class EchoDenoiser(torch.nn.Module):
 def test_guidance_lowers_the_objective_and_ranks_candidates(setup, gradient):
     model, cond = setup
     model = EchoDenoiser(model).eval()
-    alpha = 100.0
+    alpha = 1.0  # Polyak-scaled: half the step to a zero objective along the gradient
     plain = _run(model, cond, 0, guidance=RootTargetGuidance(0.0), num_samples=4)
     guided = _run(model, cond, 0, guidance=RootTargetGuidance(alpha, gradient), num_samples=4)
     assert guided.scores.mean() < 0.5 * plain.scores.mean()
     assert guided.best == int(torch.argmin(guided.scores))
+    fixed = RootTargetGuidance(100.0, gradient)
+    fixed.config = GuidanceConfig(alpha=100.0, gradient=gradient, step="fixed")
+    assert _run(model, cond, 0, guidance=fixed, num_samples=4).scores.mean() < 0.5 * plain.scores.mean()
+
+
+def test_backtracking_never_raises_the_objective(setup):
+    from core.diffusion.sampler import descend_x0
+
+    model, cond = setup
+    target = torch.tensor([0.0, 2.0])
+
+    def objective(x):
+        return (x[:, -1, :2] - target).pow(2).sum(-1) * 1e4  # steep: a big step overshoots
+
+    x0 = torch.randn(4, 30, 336, generator=torch.Generator().manual_seed(0))
+    before = objective(x0)
+    for config in (GuidanceConfig(alpha=50.0, step="fixed", iterations=4), GuidanceConfig(alpha=1.0, iterations=4)):
+        after = objective(descend_x0(x0, objective, config))
+        assert bool((after <= before).all())
+    out = descend_x0(x0, objective, GuidanceConfig(alpha=1.0, iterations=6))
+    # alpha 1 halves the residual of a quadratic each step: G shrinks 4^6 = 4096x
+    torch.testing.assert_close(objective(out), before / 4**6, rtol=1e-3, atol=1e-6)
+    with pytest.raises(ValueError):
+        GuidanceConfig(step="newton")
+    with pytest.raises(ValueError):
+        GuidanceConfig(iterations=0)
 
 
 def test_field_guidance_objective_is_differentiable(setup):

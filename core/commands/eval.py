@@ -44,6 +44,7 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--guidance", type=float, default=None)
     p.add_argument("--cfg", type=float, default=None)
     p.add_argument("--gradient", choices=("x0", "input"), default="x0")
+    p.add_argument("--iterations", type=int, default=None, help="guidance steps per sampler step (x0 mode)")
     p.add_argument("--ancestral", action="store_true")
     p.add_argument("--weights", type=Path, default=None)
     p.add_argument("--data", type=Path, default=None,
@@ -82,6 +83,7 @@ def _run(args: argparse.Namespace) -> int:
         samples=args.samples, seed=args.seed, steps=args.steps or d.steps,
         alpha=d.guidance if args.guidance is None else args.guidance, cfg=d.cfg if args.cfg is None else args.cfg,
         gradient=args.gradient, ancestral=args.ancestral,
+        iterations=d.guidance_iterations if args.iterations is None else args.iterations,
     )
     scenes = make_scenes(args.action, args.scenes, args.seed, args.data, models)
     log = None if args.json else (lambda m: print(m, file=sys.stderr))

@@ -86,9 +86,10 @@ class GenerationResult:
 @dataclass(frozen=True)
 class SamplingDefaults:
     steps: int = 10
-    guidance: float = 1.0
+    guidance: float = 1.0          # alpha, Polyak-scaled (core.guidance)
     cfg: float = 1.0
     start_distance: float = DEFAULT_START_DISTANCE_M   # default start, metres in front of the object
+    guidance_iterations: int = 3   # gradient steps on x0 per sampler step
 
 
 MEDOID_SAMPLE = 2000  # first poses compared pairwise for the default start pose
@@ -281,7 +282,8 @@ def generate_interaction_steps(
     else:
         plan = SamplingPlan.ddim(steps=request.steps or d.steps)
     alpha = d.guidance if request.guidance is None else request.guidance
-    guidance = FieldGuidance(models.field, GuidanceConfig(alpha=alpha, gradient=request.gradient))
+    guidance = FieldGuidance(models.field, GuidanceConfig(alpha=alpha, gradient=request.gradient,
+                                                          iterations=d.guidance_iterations))
     generator = torch.Generator().manual_seed(request.seed)
     result = yield from sample_guided_steps(
         models.denoiser, scene.conditions, plan, guidance, d.cfg if request.cfg is None else request.cfg,

@@ -60,6 +60,38 @@ def _check_finite(x: torch.Tensor, what: str, step: int) -> None:
         )
 
 
+def step_scale(g: torch.Tensor, grad: torch.Tensor, config) -> torch.Tensor:
+    """(N,) what multiplies alpha: G / |grad G|^2 for the Polyak rule, else 1."""
+    if config.step == "fixed":
+        return torch.ones_like(g)
+    return g / grad.flatten(1).pow(2).sum(dim=1).clamp_min(1e-12)
+
+
+def descend_x0(x0: torch.Tensor, objective: Callable[[torch.Tensor], torch.Tensor], config) -> torch.Tensor:
+    """``config.iterations`` gradient steps of size alpha on G at the clean estimate.
+
+    x0: (N, F, D) normalised; objective: (N, F, D) -> (N,). With ``config.backtrack``
+    each candidate keeps a step only if it lowers its G, else it stays and its step size
+    halves (monotone: G never goes up).
+    """
+    alpha = torch.full((x0.shape[0],), float(config.alpha), dtype=x0.dtype)
+    for _ in range(config.iterations):
+        with torch.enable_grad():
+            x0_in = x0.detach().requires_grad_(True)
+            g0 = objective(x0_in)
+            (grad,) = torch.autograd.grad(g0.sum(), x0_in)
+        trial = x0 - (alpha * step_scale(g0.detach(), grad, config))[:, None, None] * grad
+        if not config.backtrack:
+            x0 = trial
+            continue
+        with torch.no_grad():
+            g1 = objective(trial)
+        better = torch.isfinite(g1) & (g1 < g0.detach())
+        x0 = torch.where(better[:, None, None], trial, x0)
+        alpha = torch.where(better, alpha, alpha * 0.5)
+    return x0
+
+
 def sample_guided_steps(
     model: Denoiser,
     conditions: Conditions,
@@ -107,6 +139,10 @@ def sample_guided_steps(
             return torch.cat([start.to(out.dtype), out[:, 1:]], dim=1)
 
         def objective(x0: torch.Tensor) -> torch.Tensor:
+            # scored with the known first pose in place: the loop puts it back after every
+            # step, so a gradient on frame 0 would be undone (and, through the integrated
+            # root path, move the whole motion)
+            x0 = torch.cat([start.to(x0.dtype), x0[:, 1:]], dim=1)
             return guidance.objective(model.denormalize(x0), cond, prepared)
 
         shape = (num_samples, cfg.frames, cfg.state_size)
@@ -119,16 +155,14 @@ def sample_guided_steps(
                 with torch.enable_grad():
                     x_in = x.detach().requires_grad_(True)
                     x0_hat = predict(x_in, t)
-                    (grad,) = torch.autograd.grad(objective(x0_hat).sum(), x_in)
-                x0 = x0_hat.detach() - gc.alpha * grad
+                    g0 = objective(x0_hat)
+                    (grad,) = torch.autograd.grad(g0.sum(), x_in)
+                x0 = x0_hat.detach() - (gc.alpha * step_scale(g0.detach(), grad, gc))[:, None, None] * grad
             else:
                 with torch.no_grad():
                     x0 = predict(x, t)
                 if active:
-                    with torch.enable_grad():
-                        x0_in = x0.detach().requires_grad_(True)
-                        (grad,) = torch.autograd.grad(objective(x0_in).sum(), x0_in)
-                    x0 = x0 - gc.alpha * grad
+                    x0 = descend_x0(x0, objective, gc)
             x0 = torch.cat([start.to(x0.dtype), x0[:, 1:]], dim=1)  # guidance may not move the known first pose
             _check_finite(x0, "the clean-motion estimate", t)
             noise = torch.randn(shape, generator=generator) if plan.eta > 0 and s >= 0 else None

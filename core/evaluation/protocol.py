@@ -28,6 +28,7 @@ class EvalSettings:
     alpha: float = 0.5           # guidance strength (0 = unguided)
     cfg: float = 1.0
     gradient: str = "x0"         # "x0" (cheap) or "input" (the paper: through the denoiser)
+    iterations: int = 1          # guidance gradient steps per sampler step ("x0")
     ancestral: bool = False      # the paper's 1000-step ancestral sampling
     scenes_per_batch: int = 10   # sampled together (memory)
     penetration_method: str = "pseudonormal"
@@ -77,7 +78,8 @@ def evaluate_scenes(denoiser, field, scenes: list[TestScene], action: str, setti
     from core.guidance import FieldGuidance, GuidanceConfig
 
     plan = SamplingPlan.ancestral() if settings.ancestral else SamplingPlan.ddim(steps=settings.steps)
-    guidance = FieldGuidance(field, GuidanceConfig(alpha=settings.alpha, gradient=settings.gradient))
+    guidance = FieldGuidance(field, GuidanceConfig(alpha=settings.alpha, gradient=settings.gradient,
+                                                     iterations=settings.iterations))
     n = settings.samples
     out = []
     for b, start in enumerate(range(0, len(scenes), settings.scenes_per_batch)):
