@@ -34,7 +34,24 @@ Bone maps
 ---------
 ``bone_maps/*.json`` (built in) and ``*.json`` in the user's preset folder. Each maps our
 joint names to bone names; ``prefixes`` lists name prefixes to try (``mixamorig:``);
-``positions`` may name other bones whose heads give the rest joint positions.
+``positions`` may name other bones whose heads give the rest joint positions;
+``root_bone`` may name a control above the pelvis bone that carries the root motion (the
+pelvis joint's world rotation and the location that puts the pelvis where the motion
+does; Rigify's ``torso``); ``properties`` (bone -> {custom property: value}) are keyed,
+once, into every new Action (Rigify's IK/FK switches set to FK).
+
+Control rigs
+------------
+In a control rig (Rigify's generated rig) a mapped control's parent is often a
+mechanism bone driven by constraints (``MCH-`` bones copying another control's local or
+world transform, following the torso's rotation by half, ...). The walk down the
+hierarchy therefore evaluates the constraints of the unmapped bones that lie between the
+mapped ones (Copy Transforms / Rotation / Location in world, pose or local space, the
+Armature constraint, with their current influences), so each control's local rotation is
+measured against where its parent really is. Constraints that do not move a bone at rest
+for our purposes (Copy Scale, Limit Scale, Maintain Volume) are skipped; other kinds
+(IK, Damped Track, Stretch To, ...) are not modelled and are treated as doing nothing.
+Constraints on the mapped bones themselves are not compensated.
 """
 
 from __future__ import annotations
@@ -90,6 +107,8 @@ class BoneMap:
     positions: dict = field(default_factory=dict)  # joint -> bone whose head is the rest joint
     description: str = ""
     path: str = ""
+    root_bone: str = ""  # a control above the root joint's bone that carries the root motion
+    properties: dict = field(default_factory=dict)  # bone -> {custom property: value}, keyed once
 
     @classmethod
     def from_json(cls, path: str | os.PathLike) -> "BoneMap":
@@ -109,6 +128,13 @@ class BoneMap:
                 f"the bone map {data.get('name', path)!r} names unknown joints {unknown}; "
                 f"joints are: {', '.join(JOINT_NAMES)}"
             )
+        properties = data.get("properties") or {}
+        if not isinstance(properties, dict) or not all(
+                isinstance(v, dict) and all(isinstance(x, (int, float)) for x in v.values())
+                for v in properties.values()):
+            raise RetargetError(
+                f"the bone map {data.get('name', path)!r} has a bad 'properties' table: it must map "
+                "bone names to {custom property: number}")
         return cls(
             name=str(data.get("name") or Path(path).stem),
             bones={k: str(v) for k, v in data["bones"].items() if v},
@@ -117,11 +143,18 @@ class BoneMap:
             positions={k: str(v) for k, v in (data.get("positions") or {}).items()},
             description=str(data.get("description", "")),
             path=path,
+            root_bone=str(data.get("root_bone") or ""),
+            properties={str(b): {str(k): float(v) for k, v in props.items()} for b, props in properties.items()},
         )
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "description": self.description, "prefixes": list(self.prefixes),
-                "root": self.root, "bones": dict(self.bones), "positions": dict(self.positions)}
+        out = {"name": self.name, "description": self.description, "prefixes": list(self.prefixes),
+               "root": self.root, "bones": dict(self.bones), "positions": dict(self.positions)}
+        if self.root_bone:
+            out["root_bone"] = self.root_bone
+        if self.properties:
+            out["properties"] = {b: dict(p) for b, p in self.properties.items()}
+        return out
 
     def save_json(self, path: str | os.PathLike) -> None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -131,11 +164,17 @@ class BoneMap:
         """Our joint -> the armature's actual bone name, for the joints found. One prefix
         (the one matching most bones) is used for the whole rig."""
         names = set(bone_names)
-        best: dict[str, str] = {}
+        prefix = self.prefix_for(names)
+        return {j: prefix + b for j, b in self.bones.items() if prefix + b in names}
+
+    def prefix_for(self, bone_names) -> str:
+        """The prefix (of ``prefixes``) that finds the most mapped bones (the first on a tie)."""
+        names = set(bone_names)
+        best, best_count = self.prefixes[0] if self.prefixes else "", 0
         for prefix in self.prefixes:
-            found = {j: prefix + b for j, b in self.bones.items() if prefix + b in names}
-            if len(found) > len(best):
-                best = found
+            count = sum(prefix + b in names for b in self.bones.values())
+            if count > best_count:
+                best, best_count = prefix, count
         return best
 
     def missing(self, bone_names) -> list[str]:
@@ -278,7 +317,9 @@ class RigRest:
     (-1 for a root). rest (B, 4, 4): Bone.matrix_local. inherit_rotation (B,) bool.
     joint_bone: our joint -> index into bones (mapped joints only). joint_rest (22, 3):
     rest joint positions in armature space (NaN where unmapped). world (4, 4): the
-    armature object's world matrix.
+    armature object's world matrix. constraints: per bone, its BoneConstraints (empty: no
+    constraints anywhere). root_bone: the bone keyed with the root motion (-1: the root
+    joint's bone). properties: bone -> {custom property: value} keyed into new Actions.
     """
 
     bones: tuple[str, ...]
@@ -290,6 +331,39 @@ class RigRest:
     world: np.ndarray
     root_joint: str = "pelvis"
     rotation_modes: tuple[str, ...] = ()
+    constraints: tuple = ()
+    root_bone: int = -1
+    properties: dict = field(default_factory=dict)
+
+    def root_bone_index(self) -> int:
+        """The bone that gets the root motion (location keys)."""
+        return self.root_bone if self.root_bone >= 0 else self.joint_bone[self.root_joint]
+
+
+@dataclass(frozen=True)
+class BoneConstraint:
+    """A pose-bone constraint as the retarget walk models it (see the module docstring).
+
+    kind: Blender's constraint type ("UNSUPPORTED" when it targets something other than
+    a bone of this armature). target: index into RigRest.bones (-1: none); targets: the
+    Armature constraint's (bone index, weight) pairs. head_tail: the target point's
+    distance from the target bone's head along its Y axis (armature units)."""
+
+    kind: str
+    name: str = ""
+    target: int = -1
+    influence: float = 1.0
+    owner_space: str = "WORLD"
+    target_space: str = "WORLD"
+    mix_mode: str = "REPLACE"
+    axes: tuple = (True, True, True)
+    inverted: bool = False
+    use_offset: bool = False
+    head_tail: float = 0.0
+    targets: tuple = ()
+
+    def target_indices(self) -> tuple[int, ...]:
+        return tuple(t for t in (self.target,) + tuple(t for t, _ in self.targets) if t >= 0)
 
 
 def _normalize(v):
@@ -445,22 +519,72 @@ def pose_bases(
 
     joint_world_rot: (F, 22, 3, 3) world rotations relative to our T-pose.
     pelvis_world: (F, 3) world pelvis positions (metres).
+
+    The root bone's location puts the root joint's rest point (carried by the root
+    joint's bone) at ``pelvis_world``; when the root bone is a control above that bone
+    (Rigify's torso, whose children rotate about other pivots) the location is solved for
+    by walking the hierarchy again (one correction is exact for rigid chains).
     """
     frames = joint_world_rot.shape[0]
-    w_rot, w_scale = world_rotation_and_scale(rig.world)
+    w_rot, _ = world_rotation_and_scale(rig.world)
     world = np.asarray(rig.world, dtype=np.float64)
     world_inv = np.linalg.inv(world)
-    body = alignment.body_frame
+    root_bone = rig.root_bone_index()
+    root_joint = JOINT_INDEX[rig.root_joint]
+    carrier = rig.joint_bone[rig.root_joint]
+    bone_joint = {b: JOINT_INDEX[j] for j, b in rig.joint_bone.items()}
+    bone_joint.setdefault(root_bone, root_joint)
+    relevant = _relevant_bones(rig, list(bone_joint))
+    rest = np.asarray(rig.rest, dtype=np.float64)
+    # The root joint's rest point in its bone's frame, and where the motion wants it.
+    point = np.linalg.inv(rest[carrier]) @ np.append(rig.joint_rest[root_joint], 1.0)
+    target = pelvis_world @ world_inv[:3, :3].T + world_inv[:3, 3]
+    tol = 1e-7 * (1.0 + float(np.abs(rig.joint_rest[root_joint]).max()))
+    location = np.zeros((frames, 3))
+    for attempt in range(4):
+        posed, chains, bases = _walk(rig, alignment, joint_world_rot, w_rot, bone_joint, relevant,
+                                     root_bone, location)
+        error = target - (posed[:, carrier] @ point)[:, :3]
+        if attempt == 3 or np.abs(error).max() < tol:
+            break
+        # A basis location t moves the root bone's subtree by chain_3x3 t.
+        location = location + np.linalg.solve(chains[root_bone][:, :3, :3], error[..., None])[..., 0]
+    return bases, location
+
+
+def _relevant_bones(rig: RigRest, needed) -> np.ndarray:
+    """(B,) bool: the bones whose pose the mapped bones depend on (themselves, their
+    ancestors, and recursively the targets of those bones' constraints)."""
+    relevant = np.zeros(len(rig.bones), dtype=bool)
+    stack = list(needed)
+    while stack:
+        b = stack.pop()
+        if relevant[b]:
+            continue
+        relevant[b] = True
+        if rig.parent[b] >= 0:
+            stack.append(int(rig.parent[b]))
+        if rig.constraints:
+            for c in rig.constraints[b]:
+                stack.extend(c.target_indices())
+    return relevant
+
+
+def _walk(rig, alignment, joint_world_rot, w_rot, bone_joint, relevant, root_bone, root_location):
+    """Posed armature-space matrices (F, B, 4, 4) of the relevant bones, parents (and
+    constraint targets) first; their chains (where each would be with an identity
+    basis); and the mapped bones' basis rotations."""
+    frames = joint_world_rot.shape[0]
     nb = len(rig.bones)
     rest = np.asarray(rig.rest, dtype=np.float64)
-    bone_joint = {b: j for j, b in ((JOINT_INDEX[j], b) for j, b in rig.joint_bone.items())}
-
-    # Posed armature-space 4x4 matrices of every bone, walked parents first.
+    body = alignment.body_frame
     posed = np.zeros((frames, nb, 4, 4))
+    chains: dict[int, np.ndarray] = {}
+    done = np.zeros(nb, dtype=bool)
     bases: dict[str, np.ndarray] = {}
-    root_location = np.zeros((frames, 3))
-    root_bone = rig.joint_bone.get(rig.root_joint)
     for b in range(nb):
+        if not relevant[b]:
+            continue
         p = int(rig.parent[b])
         if p >= 0:
             # L = M_parent P_rest^-1 B_rest: where the bone would be with an identity basis.
@@ -470,31 +594,164 @@ def pose_bases(
                 chain[:, :3, :3] = np.broadcast_to(rest[b][:3, :3], (frames, 3, 3))
         else:
             chain = np.broadcast_to(rest[b], (frames, 4, 4)).copy()
-        basis = np.broadcast_to(np.eye(4), (frames, 4, 4)).copy()
         j = bone_joint.get(b)
         if j is not None:
             # Desired armature-space orientation M_b = W^T G_j (A R_j)^T B_b.
             offset = (body @ alignment.rest_align[j]).T @ rest[b][:3, :3]
             desired = w_rot.T @ joint_world_rot[:, j] @ offset
-            chain_rot = chain[:, :3, :3]
             # Normalise out any scale in the chain (bones are unscaled at rest).
-            chain_rot = chain_rot / np.linalg.norm(chain_rot, axis=1, keepdims=True)
-            basis_rot = np.swapaxes(chain_rot, -1, -2) @ desired
-            basis[:, :3, :3] = basis_rot
-            bases[rig.bones[b]] = basis_rot
+            chain_rot = chain[:, :3, :3] / np.linalg.norm(chain[:, :3, :3], axis=1, keepdims=True)
+            basis = np.broadcast_to(np.eye(4), (frames, 4, 4)).copy()
+            basis[:, :3, :3] = np.swapaxes(chain_rot, -1, -2) @ desired
             if b == root_bone:
-                # Head at the pelvis (the rest offset from the pelvis joint to the bone's
-                # head, e.g. a control bone's pivot, turns with the pelvis).
-                head_offset = body.T @ (rest[b][:3, 3] - rig.joint_rest[0]) * w_scale.mean()
-                head_world = pelvis_world + np.einsum(
-                    "fij,j->fi", joint_world_rot[:, 0] @ alignment.rest_align[0].T, head_offset)
-                head_arm = head_world @ world_inv[:3, :3].T + world_inv[:3, 3]
-                # head = chain_rot t + chain_t  ->  t = chain_rot^T (head - chain_t)
-                t = np.einsum("fji,fj->fi", chain_rot, head_arm - chain[:, :3, 3])
-                basis[:, :3, 3] = t
-                root_location = t
-        posed[:, b] = chain @ basis
-    return bases, root_location
+                basis[:, :3, 3] = root_location
+            bases[rig.bones[b]] = basis[:, :3, :3]
+            matrix = chain @ basis
+        else:
+            constraints = rig.constraints[b] if rig.constraints else ()
+            matrix = _constrain(rig, chain, constraints, posed, chains, done) if constraints else chain
+        posed[:, b] = matrix
+        chains[b] = chain
+        done[b] = True
+    return posed, chains, bases
+
+
+# --------------------------------------------------------------------------------------
+# The constraints of unmapped bones (numpy; all matrices (F, 4, 4), armature space)
+
+_NO_OP_CONSTRAINTS = frozenset({"COPY_SCALE", "LIMIT_SCALE", "MAINTAIN_VOLUME"})
+
+
+def _to_space(rig, matrix, chain, space):
+    """An armature-space matrix of a bone (whose chain is ``chain``) in a constraint space."""
+    if space == "POSE":
+        return matrix
+    if space == "WORLD":
+        return np.asarray(rig.world, dtype=np.float64) @ matrix
+    if space == "LOCAL":
+        return np.linalg.inv(chain) @ matrix
+    return None
+
+
+def _from_space(rig, matrix, chain, space):
+    if space == "POSE":
+        return matrix
+    if space == "WORLD":
+        return np.linalg.inv(np.asarray(rig.world, dtype=np.float64)) @ matrix
+    if space == "LOCAL":
+        return chain @ matrix
+    return None
+
+
+def _split(matrix):
+    """(F, 4, 4) -> rotation (F, 3, 3), scale (F, 3), location (F, 3)."""
+    scale = np.linalg.norm(matrix[:, :3, :3], axis=1)
+    rot = matrix[:, :3, :3] / np.maximum(scale[:, None, :], 1e-12)
+    return rot, scale, matrix[:, :3, 3]
+
+
+def _compose(rot, scale, loc):
+    out = np.broadcast_to(np.eye(4), rot.shape[:-2] + (4, 4)).copy()
+    out[:, :3, :3] = rot * scale[:, None, :]
+    out[:, :3, 3] = loc
+    return out
+
+
+def _matrix_from_quat(q):
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def _interpolate(a, b, t):
+    """Blender's interp_m4_m4m4: rotations slerped (shortest way), scale and location lerped."""
+    ra, sa, la = _split(a)
+    rb, sb, lb = _split(b)
+    qa, qb = quat_wxyz_from_matrix(ra), quat_wxyz_from_matrix(rb)
+    dot = np.sum(qa * qb, axis=-1)
+    qb = np.where(dot[:, None] < 0, -qb, qb)
+    dot = np.abs(dot)
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    sin = np.sin(theta)
+    small = sin < 1e-6
+    wa = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / np.where(small, 1.0, sin))
+    wb = np.where(small, t, np.sin(t * theta) / np.where(small, 1.0, sin))
+    q = wa[:, None] * qa + wb[:, None] * qb
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return _compose(_matrix_from_quat(q), sa + (sb - sa) * t, la + (lb - la) * t)
+
+
+def _target_point(matrix, head_tail):
+    """The target's head moved ``head_tail`` along its Y axis (its tail when 1.0 x length)."""
+    if not head_tail:
+        return matrix
+    out = matrix.copy()
+    out[:, :3, 3] += matrix[:, :3, 1] * head_tail
+    return out
+
+
+def _constrain(rig, chain, constraints, posed, chains, done):
+    """The pose matrix of an unmapped bone after its constraints (start: ``chain``)."""
+    matrix = chain
+    for c in constraints:
+        if c.influence <= 1e-9 or c.kind in _NO_OP_CONSTRAINTS:
+            continue
+        new = None
+        if c.kind == "ARMATURE":
+            if c.targets and all(done[t] for t, _ in c.targets):
+                deform = sum(w * (posed[:, t] @ np.linalg.inv(rig.rest[t])) for t, w in c.targets)
+                new = deform @ matrix
+                rot, scale, loc = _split(new)
+                u, _, vt = np.linalg.svd(rot)
+                new = _compose(u @ vt, scale, loc)
+        elif c.kind in ("COPY_TRANSFORMS", "COPY_ROTATION", "COPY_LOCATION") and c.target >= 0 and done[c.target]:
+            own = _to_space(rig, matrix, chain, c.owner_space)
+            tgt = _to_space(rig, _target_point(posed[:, c.target], c.head_tail), chains[c.target], c.target_space)
+            if own is not None and tgt is not None:
+                result = _mix(c, own, tgt)
+                if result is not None:
+                    new = _from_space(rig, result, chain, c.owner_space)
+        if new is None:
+            continue  # not modelled: treated as doing nothing
+        matrix = new if c.influence >= 1.0 - 1e-9 else _interpolate(matrix, new, c.influence)
+    return matrix
+
+
+def _mix(c: BoneConstraint, own, tgt):
+    """One Copy Transforms / Rotation / Location constraint, both matrices in its space."""
+    if c.kind == "COPY_TRANSFORMS":
+        if c.mix_mode == "REPLACE":
+            return tgt.copy()
+        if c.mix_mode == "BEFORE_FULL":
+            return tgt @ own
+        if c.mix_mode == "AFTER_FULL":
+            return own @ tgt
+        return None
+    if c.inverted or (c.kind == "COPY_ROTATION" and not all(c.axes)):
+        return None
+    r_own, s_own, l_own = _split(own)
+    r_tgt, _, l_tgt = _split(tgt)
+    if c.kind == "COPY_ROTATION":
+        if c.use_offset:
+            return None
+        if c.mix_mode == "REPLACE":
+            rot = r_tgt
+        elif c.mix_mode == "BEFORE":
+            rot = r_tgt @ r_own
+        elif c.mix_mode == "AFTER":
+            rot = r_own @ r_tgt
+        else:
+            return None
+        return _compose(rot, s_own, l_own)
+    # COPY_LOCATION
+    loc = l_own.copy()
+    for axis in range(3):
+        if c.axes[axis]:
+            loc[:, axis] = l_tgt[:, axis] + (l_own[:, axis] if c.use_offset else 0.0)
+    return _compose(r_own, s_own, loc)
 
 
 def continuous_quaternions(q: np.ndarray) -> np.ndarray:
@@ -560,20 +817,32 @@ def read_rig_rest(obj, bone_map: BoneMap, template_offsets: np.ndarray | None = 
             f"the bone map '{bone_map.name}' does not fit armature '{obj.name}': it lacks "
             f"{', '.join(missing)}. Pick another bone map or Auto."
         )
-    # Parents-first order.
+    pose = obj.pose.bones
+    # Parents first, and the bones a constraint reads before its owner (a constraint in a
+    # dependency cycle is evaluated with its target not yet posed: it is then skipped).
     order: list = []
-    seen: set = set()
+    state: dict = {}  # name -> 1 while visiting, 2 when placed
 
     def visit(b):
-        if b.name in seen:
+        if state.get(b.name):
             return
+        state[b.name] = 1
         if b.parent is not None:
             visit(b.parent)
-        seen.add(b.name)
+            if state.get(b.parent.name) != 2:  # reached from the parent's own constraints
+                del state[b.name]
+                return
+        for t in _constraint_bone_targets(obj, pose[b.name]):
+            visit(bones[t])
+        state[b.name] = 2
         order.append(b)
 
-    for b in bones:
-        visit(b)
+    while len(order) < len(bones):
+        placed = len(order)
+        for b in bones:
+            visit(b)
+        if len(order) == placed:  # cannot happen (parents form a tree); never loop forever
+            order += [b for b in bones if state.get(b.name) != 2]
     index = {b.name: i for i, b in enumerate(order)}
     parent = np.array([index[b.parent.name] if b.parent is not None else -1 for b in order], dtype=np.int64)
     rest = np.array([np.array(b.matrix_local) for b in order], dtype=np.float64)
@@ -589,10 +858,77 @@ def read_rig_rest(obj, bone_map: BoneMap, template_offsets: np.ndarray | None = 
     joint_rest = np.full((22, 3), np.nan)
     for j, b in position_bones.items():
         joint_rest[JOINT_INDEX[j]] = np.array(bones[b].head_local)
-    pose = obj.pose.bones
     modes = tuple(pose[b.name].rotation_mode for b in order)
+    constraints = tuple(_read_constraints(obj, pose[b.name], index) for b in order)
+    if not any(constraints):
+        constraints = ()
+    prefix = bone_map.prefix_for(names)
+    root_bone = -1
+    if bone_map.root_bone and prefix + bone_map.root_bone in index:
+        # Only a control above the root joint's bone can carry it.
+        candidate, a = index[prefix + bone_map.root_bone], joint_bone[bone_map.root]
+        while a >= 0 and a != candidate:
+            a = int(parent[a])
+        if a == candidate:
+            root_bone = candidate
+    properties = {}
+    for bone, props in bone_map.properties.items():
+        pb = pose.get(prefix + bone)
+        if pb is None:
+            continue
+        found = {k: float(v) for k, v in props.items() if k in pb.keys() and isinstance(pb[k], (int, float))}
+        if found:
+            properties[pb.name] = found
     return RigRest(tuple(b.name for b in order), parent, rest, inherit, joint_bone, joint_rest,
-                   np.array(obj.matrix_world, dtype=np.float64), bone_map.root, modes)
+                   np.array(obj.matrix_world, dtype=np.float64), bone_map.root, modes,
+                   constraints, root_bone, properties)
+
+
+def _constraint_bone_targets(obj, pose_bone) -> list[str]:
+    """Names of this armature's bones that ``pose_bone``'s active constraints read."""
+    out = []
+    for c in pose_bone.constraints:
+        if c.mute:
+            continue
+        if c.type == "ARMATURE":
+            out += [t.subtarget for t in c.targets if t.target == obj and t.subtarget in obj.data.bones]
+        elif getattr(c, "target", None) == obj and getattr(c, "subtarget", "") in obj.data.bones:
+            out.append(c.subtarget)
+    return out
+
+
+def _read_constraints(obj, pose_bone, index) -> tuple:
+    """``pose_bone``'s active constraints as BoneConstraints (their current influences,
+    drivers evaluated)."""
+    out = []
+    for c in pose_bone.constraints:
+        if c.mute or not getattr(c, "is_valid", True) or c.influence <= 0.0:
+            continue
+        axes = tuple(bool(getattr(c, f"use_{a}", True)) for a in "xyz")
+        inverted = any(bool(getattr(c, f"invert_{a}", False)) for a in "xyz")
+        common = dict(name=c.name, influence=float(c.influence),
+                      owner_space=getattr(c, "owner_space", "WORLD"),
+                      target_space=getattr(c, "target_space", "WORLD"),
+                      mix_mode=getattr(c, "mix_mode", "REPLACE"), axes=axes, inverted=inverted,
+                      use_offset=bool(getattr(c, "use_offset", False)))
+        if c.type == "ARMATURE":
+            targets = [(t.target, t.subtarget, float(t.weight)) for t in c.targets]
+            if targets and all(t == obj and sub in index for t, sub, _ in targets):
+                out.append(BoneConstraint("ARMATURE", targets=tuple((index[sub], w) for _, sub, w in targets),
+                                          **common))
+            else:
+                out.append(BoneConstraint("UNSUPPORTED", **common))
+            continue
+        target = getattr(c, "target", None)
+        sub = getattr(c, "subtarget", "")
+        if target is None or not hasattr(c, "subtarget"):
+            out.append(BoneConstraint(c.type if c.type in _NO_OP_CONSTRAINTS else "UNSUPPORTED", **common))
+        elif target == obj and sub in index:
+            head_tail = float(getattr(c, "head_tail", 0.0)) * float(obj.data.bones[sub].length)
+            out.append(BoneConstraint(c.type, target=index[sub], head_tail=head_tail, **common))
+        else:
+            out.append(BoneConstraint("UNSUPPORTED", **common))
+    return tuple(out)
 
 
 def _ensure_channelbag(action, slot):
@@ -706,10 +1042,20 @@ def key_action(
             writer.write(path + ".rotation_axis_angle", np.concatenate([angle[:, None], axis], 1), frames, bone)
         else:
             writer.write(path + ".rotation_euler", _euler_values(rot, mode), frames, bone)
-    root_bone = rig.bones[rig.joint_bone[rig.root_joint]]
+    root_bone = rig.bones[rig.root_bone_index()]
     writer.write(f'pose.bones["{root_bone}"].location', root_location, frames, root_bone)
-    for bone, props in (extra_properties or {}).items():
+    # Custom properties (the rig's IK/FK switches), one key each: only those the bones have.
+    keyed: dict[str, dict] = {}
+    for source in (rig.properties, extra_properties or {}):
+        for bone, props in source.items():
+            pb = obj.pose.bones.get(bone)
+            if pb is None:
+                continue
+            for key, value in props.items():
+                if key in pb.keys():
+                    keyed.setdefault(bone, {})[key] = float(value)
+    for bone, props in keyed.items():
         for key, value in props.items():
-            writer.write(f'pose.bones["{bone}"]["{key}"]', np.full(len(frames[:1]), float(value)), frames[:1], bone)
+            writer.write(f'pose.bones["{bone}"]["{key}"]', np.full(1, value), frames[:1], bone)
     kept = writer.assign(obj, push_to_nla, frame_start)
     return action, kept
