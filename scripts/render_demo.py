@@ -24,24 +24,30 @@ sys.path.insert(0, str(REPO))
 FRAMES = (1, 50, 100, 150)
 
 
-def _scene(bpy, fps=30):
+def _scene(bpy, fps=30, resolution=(480, 480)):
+    """An empty factory scene with the add-on registered and Workbench set up. Call it
+    once per process (a second factory reset in the same bpy process hung here)."""
     bpy.ops.wm.read_factory_settings(use_empty=True)
     import nifty_blender
 
     nifty_blender.register()
     scene = bpy.context.scene
     scene.render.fps = fps
+    scene.render.fps_base = 1.0
     scene.render.engine = "BLENDER_WORKBENCH"
-    scene.render.resolution_x, scene.render.resolution_y = 480, 480
+    scene.render.resolution_x, scene.render.resolution_y = resolution
+    scene.render.resolution_percentage = 100
     scene.display.shading.light = "STUDIO"
     scene.display.shading.color_type = "OBJECT"
     scene.display.shading.show_shadows = True
     return scene
 
 
-def _camera(bpy, scene, target_xy):
-    cam_data = bpy.data.cameras.new("Camera")
-    cam = bpy.data.objects.new("Camera", cam_data)
+def _camera(bpy, scene, target_xy, name="Camera", floor_size=12.0):
+    """A camera looking at ``target_xy`` from the front right, made the scene's camera,
+    and (floor_size > 0) a floor plane under it."""
+    cam_data = bpy.data.cameras.new(name)
+    cam = bpy.data.objects.new(name, cam_data)
     scene.collection.objects.link(cam)
     cam.location = (target_xy[0] + 4.5, target_xy[1] - 4.5, 2.6)
     direction = [target_xy[0] - cam.location[0], target_xy[1] - cam.location[1], 0.8 - cam.location[2]]
@@ -49,18 +55,21 @@ def _camera(bpy, scene, target_xy):
     pitch = math.atan2(direction[2], math.hypot(direction[0], direction[1]))
     cam.rotation_euler = (math.pi / 2 + pitch, 0.0, yaw - math.pi / 2)
     scene.camera = cam
-    bpy.ops.mesh.primitive_plane_add(size=12, location=(target_xy[0], target_xy[1], 0))
-    bpy.context.active_object.color = (0.8, 0.8, 0.78, 1)
+    if floor_size > 0:
+        bpy.ops.mesh.primitive_plane_add(size=floor_size, location=(target_xy[0], target_xy[1], 0))
+        bpy.context.active_object.color = (0.8, 0.8, 0.78, 1)
+    return cam
 
 
-def _render_strip(bpy, scene, out_png: Path) -> None:
+def _render_strip(bpy, scene, out_png: Path, frames=FRAMES) -> None:
+    """Render ``frames`` with the scene's camera and write them side by side as a PNG."""
     import numpy as np
 
     from core.objects.preview import write_png
 
     tiles = []
     with tempfile.TemporaryDirectory() as tmp:
-        for frame in FRAMES:
+        for frame in frames:
             scene.frame_set(frame)
             scene.render.filepath = os.path.join(tmp, f"f{frame}.png")
             bpy.ops.render.render(write_still=True)
