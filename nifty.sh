@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The project's two commands (see README.md):
 #   ./nifty.sh demo   set everything up, then run the main job on the built-in defaults
+#                     (core, then the same through the Blender add-on, headless)
 #   ./nifty.sh test   set everything up (.venv/ and .venv-bpy5/), then run the test suite
 #   ./nifty.sh smoke-bpy5   set up .venv-bpy5/ (bpy 5.0 wheel), then smoke-test the add-on on it
 set -euo pipefail
@@ -53,9 +54,16 @@ setup_bpy5() {
 
 case "${1:-}" in
     demo)
+        # setup installs the test extra too, and with it bpy (Blender as a Python
+        # module, pinned in pyproject.toml): the demo's Blender half needs it.
         setup
         shift
-        exec .venv/bin/python -m core demo "$@"
+        # 1. core alone: a sit and a lift on the shipped weights -> out/demo/*.npz, *.bvh, demo.png
+        .venv/bin/python -m core demo "$@"
+        # 2. the same through the add-on in Blender (headless): the demo scene, Generate
+        #    Sit / Generate Lift -> out/demo/demo_scene.blend, blender_{sit,lift}.png (frames)
+        #    and blender_{sit,lift}_preview.png (the viewport preview of the candidates)
+        exec .venv/bin/python scripts/demo_blender.py "$@"
         ;;
     test)
         setup

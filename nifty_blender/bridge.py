@@ -108,23 +108,107 @@ def configure_torch(device: str, threads: int) -> str:
 
 def mesh_world_arrays(obj, depsgraph=None) -> tuple[np.ndarray, np.ndarray]:
     """The evaluated mesh of ``obj`` (modifiers applied) as world-space triangles:
-    vertices (V, 3) float64 metres and faces (T, 3) int64."""
+    vertices (V, 3) float64 metres and faces (T, 3) int64.
+
+    Read in bulk, with no Python loop over faces: the positions and face corners from
+    their attribute arrays, the triangles split with numpy (see :func:`mesh_triangles`);
+    about 0.7 s for 2 million quads (4 million triangles), where reading Blender's loop
+    triangles alone takes 1.1 s."""
     if depsgraph is None:
         depsgraph = bpy.context.evaluated_depsgraph_get()
     evaluated = obj.evaluated_get(depsgraph)
     mesh = evaluated.to_mesh()
     try:
-        mesh.calc_loop_triangles()
-        nv, nt = len(mesh.vertices), len(mesh.loop_triangles)
-        co = np.empty(nv * 3, dtype=np.float32)
-        mesh.vertices.foreach_get("co", co)
-        tris = np.empty(nt * 3, dtype=np.int32)
-        mesh.loop_triangles.foreach_get("vertices", tris)
+        co = _read_array(mesh.attributes, "position", "vector", np.float32, 3 * len(mesh.vertices))
+        if co is None:
+            co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+            mesh.vertices.foreach_get("co", co)
+        co = co.reshape(-1, 3)
+        tris = mesh_triangles(mesh, co)
     finally:
         evaluated.to_mesh_clear()
     world = np.array(obj.matrix_world, dtype=np.float64)
-    vertices = co.reshape(-1, 3).astype(np.float64) @ world[:3, :3].T + world[:3, 3]
-    return vertices, tris.reshape(-1, 3).astype(np.int64)
+    vertices = co.astype(np.float64) @ world[:3, :3].T + world[:3, 3]
+    return vertices, tris
+
+
+def _read_array(attributes, name: str, prop: str, dtype, size: int):
+    """An attribute's values in one call (``None`` when the mesh lacks it, e.g. the
+    internal ``.corner_vert`` of another Blender version): far faster than the same
+    values through ``mesh.vertices`` / ``mesh.loops``."""
+    attr = attributes.get(name)
+    if attr is None or len(attr.data) * (3 if prop == "vector" else 1) != size:
+        return None
+    out = np.empty(size, dtype=dtype)
+    attr.data.foreach_get(prop, out)
+    return out
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (N, 3) arrays (np.cross is slower on long arrays)."""
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+
+
+def mesh_triangles(mesh, co: np.ndarray | None = None) -> np.ndarray:
+    """(T, 3) int64 vertex indices of ``mesh``'s triangles, face by face in face order.
+
+    Triangles and quads (nearly every big mesh: scans, sculpts, subdivided models) are
+    split here with numpy from the face corners: a triangle as it is, a quad along its
+    0-2 diagonal unless that folds it (a concave quad: then along 1-3), as Blender does.
+    A mesh with any n-gon uses Blender's own loop triangles (they handle concave n-gons;
+    slower, about 1 s per 4 million triangles). ``co``: the (V, 3) vertex positions,
+    when already read."""
+    npoly, nloop = len(mesh.polygons), len(mesh.loops)
+    if npoly == 0:
+        return np.zeros((0, 3), dtype=np.int64)
+    start = np.empty(npoly, dtype=np.int32)
+    mesh.polygons.foreach_get("loop_start", start)
+    total = np.diff(np.append(start, nloop))
+    if total.min() < 3 or total.sum() != nloop:  # not stored in order: ask for the sizes
+        total = np.empty(npoly, dtype=np.int32)
+        mesh.polygons.foreach_get("loop_total", total)
+    if total.max() > 4:
+        mesh.calc_loop_triangles()
+        tris = np.empty(len(mesh.loop_triangles) * 3, dtype=np.int32)
+        mesh.loop_triangles.foreach_get("vertices", tris)
+        return tris.reshape(-1, 3).astype(np.int64)
+    corner = _read_array(mesh.attributes, ".corner_vert", "value", np.int32, nloop)
+    if corner is None:
+        corner = np.empty(nloop, dtype=np.int32)
+        mesh.loops.foreach_get("vertex_index", corner)
+    if co is None:
+        co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+        mesh.vertices.foreach_get("co", co)
+        co = co.reshape(-1, 3)
+    ntri = total - 2
+    first = np.cumsum(ntri) - ntri  # each face's first triangle
+    in_order = start[0] == 0 and int(total.sum()) == nloop and bool((np.diff(start) == total[:-1]).all())
+    if in_order and (total == 3).all():  # all triangles (scans, exports)
+        return corner.reshape(-1, 3).astype(np.int64)
+    if in_order and (total == 4).all():  # all quads (subdivided, sculpted): split 0-2
+        q = corner.reshape(-1, 4)
+        out = q[:, [0, 1, 2, 0, 2, 3]].reshape(-1, 3).astype(np.int64)
+        quad = np.arange(npoly)
+    else:  # a fan per face (a triangle, or a quad split 0-2)
+        face = np.repeat(np.arange(npoly, dtype=np.int32), ntri)
+        fan = np.arange(len(face), dtype=np.int32) - first[face]
+        s = start[face]
+        out = np.empty((len(face), 3), dtype=np.int64)
+        out[:, 0] = corner[s]
+        out[:, 1] = corner[s + fan + 1]
+        out[:, 2] = corner[s + fan + 2]
+        quad = np.flatnonzero(total == 4)
+        q = corner[start[quad, None] + np.arange(4, dtype=np.int32)] if len(quad) else None
+    if len(quad):  # the quads that the 0-2 diagonal folds (concave at corner 1 or 3): split 1-3
+        p = np.take(co, q, axis=0)  # (Q, 4, 3)
+        d1, d2, d3 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
+        fold = np.einsum("ij,ij->i", _cross(d1, d2), _cross(d2, d3)) < 0
+        if fold.any():
+            rows, qf = first[quad[fold]], q[fold]
+            out[rows] = qf[:, [0, 1, 3]]
+            out[rows + 1] = qf[:, [1, 2, 3]]
+    return out
 
 
 def check_target(obj, action: str) -> None:

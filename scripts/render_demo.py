@@ -12,6 +12,7 @@ One action per process: a second factory reset in the same bpy process hung here
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
@@ -43,13 +44,13 @@ def _scene(bpy, fps=30, resolution=(480, 480)):
     return scene
 
 
-def _camera(bpy, scene, target_xy, name="Camera", floor_size=12.0):
-    """A camera looking at ``target_xy`` from the front right, made the scene's camera,
-    and (floor_size > 0) a floor plane under it."""
+def _camera(bpy, scene, target_xy, name="Camera", floor_size=12.0, offset=(4.5, -4.5, 2.6)):
+    """A camera at ``target_xy + offset`` looking at ``target_xy`` (0.8 m up), made the
+    scene's camera, and (floor_size > 0) a floor plane under it."""
     cam_data = bpy.data.cameras.new(name)
     cam = bpy.data.objects.new(name, cam_data)
     scene.collection.objects.link(cam)
-    cam.location = (target_xy[0] + 4.5, target_xy[1] - 4.5, 2.6)
+    cam.location = (target_xy[0] + offset[0], target_xy[1] + offset[1], offset[2])
     direction = [target_xy[0] - cam.location[0], target_xy[1] - cam.location[1], 0.8 - cam.location[2]]
     yaw = math.atan2(direction[1], direction[0])
     pitch = math.atan2(direction[2], math.hypot(direction[0], direction[1]))
@@ -61,21 +62,65 @@ def _camera(bpy, scene, target_xy, name="Camera", floor_size=12.0):
     return cam
 
 
-def _render_strip(bpy, scene, out_png: Path, frames=FRAMES) -> None:
+@contextlib.contextmanager
+def _quiet():
+    """Silence Blender's own output (its per-render "Saved:"/"Time:" lines and the EGL
+    messages of the first headless render) at the file-descriptor level; what it said
+    is printed if the block fails."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with tempfile.TemporaryFile() as log:
+        os.dup2(log.fileno(), 1)
+        os.dup2(log.fileno(), 2)
+        try:
+            yield
+        except BaseException:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            log.seek(0)
+            sys.stderr.write(log.read().decode(errors="replace")[-4000:])
+            raise
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+
+
+def write_png(path, image) -> None:
+    """(H, W, 3) uint8 -> an RGB PNG file. As core.objects.preview.write_png, at zlib
+    level 6 (level 9 takes seconds on a rendered 960 x 540 picture, for 3 % less)."""
+    import struct
+    import zlib
+
+    h, w, _ = image.shape
+    raw = b"".join(b"\x00" + image[row].tobytes() for row in range(h))
+
+    def chunk(tag: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
+
+    png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+           + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b""))
+    Path(path).write_bytes(png)
+
+
+def _render_strip(bpy, scene, out_png: Path, frames=FRAMES, quiet=True) -> None:
     """Render ``frames`` with the scene's camera and write them side by side as a PNG."""
     import numpy as np
-
-    from core.objects.preview import write_png
 
     tiles = []
     with tempfile.TemporaryDirectory() as tmp:
         for frame in frames:
             scene.frame_set(frame)
             scene.render.filepath = os.path.join(tmp, f"f{frame}.png")
-            bpy.ops.render.render(write_still=True)
+            with _quiet() if quiet else contextlib.nullcontext():
+                bpy.ops.render.render(write_still=True)
             img = bpy.data.images.load(scene.render.filepath)
             w, h = img.size
-            px = np.array(img.pixels[:], dtype=np.float32).reshape(h, w, 4)[::-1, :, :3]
+            px = np.empty(w * h * 4, dtype=np.float32)
+            img.pixels.foreach_get(px)
+            px = px.reshape(h, w, 4)[::-1, :, :3]
             tiles.append((np.clip(px, 0, 1) * 255).astype(np.uint8))
             bpy.data.images.remove(img)
     write_png(out_png, np.ascontiguousarray(np.concatenate(tiles, axis=1)))

@@ -22,3 +22,48 @@ def test_demo_generates_sit_and_lift(tmp_path):
             assert data["scores"].shape == (10,)
         assert (tmp_path / f"{name}.bvh").stat().st_size > 1000
     assert (tmp_path / "demo.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+_BLEND_CHECK = (
+    "import json, os, sys, bpy\n"
+    "bpy.ops.wm.open_mainfile(filepath=sys.argv[1])\n"
+    "out = {o.name: [o.animation_data.action.name, list(o.animation_data.action.frame_range)]\n"
+    "       for o in bpy.data.objects if o.type == 'ARMATURE' and o.animation_data and o.animation_data.action}\n"
+    "out['meshes'] = sorted(o.name for o in bpy.data.objects if o.type == 'MESH')\n"
+    "print(json.dumps(out)); sys.stdout.flush(); os._exit(0)\n"
+)
+
+
+def _png_size(path: Path) -> tuple[int, int]:
+    head = path.read_bytes()[:24]
+    assert head[:8] == b"\x89PNG\r\n\x1a\n"
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
+def test_blender_demo_scene_through_the_addon(tmp_path):
+    """The main job's Blender half (scripts/demo_blender.py, ~20 s): the demo scene built
+    and generated through the add-on's operators with the shipped weights."""
+    import importlib.util
+    import json
+    import os
+
+    if importlib.util.find_spec("bpy") is None:
+        import pytest
+
+        pytest.skip("the bpy wheel is not installed")
+    env = {k: v for k, v in os.environ.items() if k != "NIFTY_GENERATOR"}  # the product's generator
+    out = subprocess.run([sys.executable, "scripts/demo_blender.py", "--out", str(tmp_path)],
+                         cwd=REPO, capture_output=True, text=True, timeout=600, env=env)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    assert "[generator:" not in out.stdout  # the add-on names a generator other than the model
+    for action in ("sit", "lift"):
+        assert _png_size(tmp_path / f"blender_{action}.png") == (4 * 480, 270)
+        if (tmp_path / f"blender_{action}_preview.png").exists():  # where the GPU module draws headless
+            assert _png_size(tmp_path / f"blender_{action}_preview.png") == (960, 540)
+    check = subprocess.run([sys.executable, "-c", _BLEND_CHECK, str(tmp_path / "demo_scene.blend")],
+                           capture_output=True, text=True, timeout=300, env=env)
+    assert check.returncode == 0, check.stderr[-2000:]
+    scene = json.loads(check.stdout.strip().splitlines()[-1])
+    assert scene["NIFTY Character"] == ["NIFTY Sit Chair", [1.0, 150.0]]
+    assert scene["NIFTY Character.001"] == ["NIFTY Lift Box", [1.0, 150.0]]
+    assert {"Chair", "Box", "Floor"} <= set(scene["meshes"])
