@@ -39,6 +39,7 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=8000)
     p.add_argument("--batch", type=int, default=32)
     p.add_argument("--field-steps", type=int, default=4000)
+    p.add_argument("--distance-steps", type=int, default=None, help="the single-distance ablation (default: --field-steps)")
     p.add_argument("--field-lr", type=float, default=5e-4)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
@@ -55,8 +56,9 @@ def main(argv=None) -> int:
     for kind, name in FIELDS:
         if (run / f"{name}.pt").exists():
             continue  # finished earlier (a field's own checkpoint resumes an unfinished one)
+        steps = args.distance_steps if kind == "distance" and args.distance_steps else args.field_steps
         subprocess.run(py + ["train", "field", *common, "--out", str(run), "--denoiser", str(run), "--kind", kind,
-                             "--steps", str(args.field_steps), "--batch", "64", "--lr", str(args.field_lr)],
+                             "--steps", str(steps), "--batch", "64", "--lr", str(args.field_lr)],
                        check=True, cwd=REPO)
     if not args.skip_eval:
         with open(run / "eval.json", "w") as out:
