@@ -39,11 +39,11 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "scripts"))
 
-# Where things stand: the characters at y = 0 facing +Y, each object 1.2 m in front of
+# Where things stand: the characters at y = 0 facing +Y, each object 2.5 m in front of
 # its character; the lift 4 m to the right of the sit so that neither is in the other's
 # pictures (the other pair is also hidden from the render while one is drawn).
 SIT_XY, LIFT_XY = (0.0, 0.0), (4.0, 0.0)
-AHEAD_M = 1.2
+AHEAD_M = 2.5  # inside the 2.3-6.4 m approaches the default models were trained on
 
 
 def _log(msg: str, t0: float) -> None:
