@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from core.anchors.detect import AnchorRow, read_anchor_list
-from core.anchors.fit import fit_object
+from core.anchors.fit import fit_object, settle_seat_on_body
 from core.anchors.objects import ObjectSpec
 from core.errors import InputError
 from core.motion.canonical import to_canonical_transform
@@ -114,12 +114,26 @@ def in_object_frame(rotations, root, object_pose: np.ndarray) -> tuple[np.ndarra
     return rot, r @ (root - object_pose[:3, 3])
 
 
+def posed_surface(rotations: np.ndarray, root: np.ndarray, offsets) -> np.ndarray:
+    """(V, 3) the default body template's surface in a pose ((22, 3, 3), (3,)), fitted to
+    the skeleton's bone lengths: what the metrics measure contacts with."""
+    from core.body.skinning import skin
+    from core.body.template import DEFAULT_SHAPE, load_body_shape
+
+    body = load_body_shape(DEFAULT_SHAPE, Skeleton(np.asarray(offsets, np.float64)))
+    vertices, _ = skin(*body.tensors, torch.from_numpy(np.asarray(rotations, np.float64)),
+                       torch.from_numpy(np.asarray(root, np.float64)))
+    return vertices.numpy()
+
+
 def anchor_with_fitted_object(name: str, action: str, rotations, root, offsets, rng: np.random.Generator,
                               kind: str | None = None, refit: bool = True) -> AnchorPose:
     """Fit an object under a pose (any frame) and return the anchor in its frame."""
     rot_p, root_p = person_frame_pose(np.asarray(rotations, np.float64), np.asarray(root, np.float64), offsets)
     pos, _ = forward_kinematics(torch.from_numpy(rot_p), torch.from_numpy(root_p), offsets)
     spec, pose = fit_object(action, pos.numpy(), offsets, rng, kind)
+    if action == "sit":
+        spec = settle_seat_on_body(spec, pose, posed_surface(rot_p, root_p, offsets))
     rot_o, root_o = in_object_frame(rot_p, root_p, pose)
     return AnchorPose(name, action, rot_o, root_o, np.asarray(offsets, np.float64), spec, refit)
 

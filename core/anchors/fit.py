@@ -117,6 +117,37 @@ def fit_seat(joints: np.ndarray, offsets, rng: np.random.Generator, kind: str | 
     raise InputError("could not fit a seat under the pose without the body going into it")
 
 
+# How far the body surface may move a capsule-fitted seat top (metres): the capsule
+# outline of the thighs and buttocks lies up to ~8 cm below or above the skinned body.
+MAX_SEAT_SETTLE_M = 0.1
+
+
+def settle_seat_on_body(spec: ObjectSpec, pose: np.ndarray, body_vertices: np.ndarray) -> ObjectSpec:
+    """The seat top moved to the lowest point of the body surface over the seat.
+
+    The seat is first fitted to the capsule outline of the joints (cheap, used to choose
+    width, depth and backrest); the capsules are not the body surface (they lie a few
+    centimetres inside or outside it), so a seat fitted to them leaves the body hovering
+    up to 8 cm above it, or sunk into it. spec: a fitted chair/stool/bench; pose (4, 4)
+    object -> person frame; body_vertices (V, 3) the posed body surface, person frame.
+    The seat's footprint and the object's canonical origin (bottom centre) do not move:
+    only the seat height changes (legs, and the backrest with it).
+    """
+    if spec.kind not in ("chair", "stool", "bench"):
+        return spec
+    p = dict(spec.params)
+    local = _to_object(np.asarray(body_vertices, np.float64), pose)
+    (x0, y0, _), (x1, y1, _) = spec.boxes()[0]
+    over = (local[:, 0] > x0) & (local[:, 0] < x1) & (local[:, 1] > y0) & (local[:, 1] < y1)
+    over &= local[:, 2] > p["seat_height"] - MAX_SEAT_SETTLE_M
+    if not over.any():
+        return spec
+    lowest = float(local[over, 2].min())
+    if abs(lowest - p["seat_height"]) > MAX_SEAT_SETTLE_M or lowest < 0.15:
+        return spec
+    return ObjectSpec(spec.kind, dict(p, seat_height=lowest))
+
+
 def fit_box(joints: np.ndarray, offsets, rng: np.random.Generator):
     """A box on the floor between the hands of a lifting pose (22, 3)."""
     wl, wr = joints[_J["left_wrist"]], joints[_J["right_wrist"]]
