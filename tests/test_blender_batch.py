@@ -63,3 +63,24 @@ def test_batch_errors_exit_non_zero_with_a_message(scene_file):
 def test_batch_help():
     r = _batch("--help", timeout=60)
     assert r.returncode == 0 and "--target" in r.stdout and "--bvh" in r.stdout
+
+
+def test_batch_script_run_the_way_blender_p_runs_it(scene_file, tmp_path):
+    """``blender -b scene.blend -P <extension>/batch.py -- ...``: Blender opens the file,
+    then executes batch.py as ``__main__`` (no package) with its own arguments before
+    ``--``. The same with the bpy module: open the file, set that argv, run the path."""
+    out = tmp_path / "p_result.blend"
+    script = REPO / "nifty_blender" / "batch.py"
+    code = (
+        "import runpy, sys, bpy\n"
+        f"bpy.ops.wm.open_mainfile(filepath={str(scene_file)!r})\n"
+        f"sys.argv = ['blender', '-b', {str(scene_file)!r}, '-P', {str(script)!r}, '--', '--target', 'Chair',"
+        f" '--armature', 'NIFTY Character', '--samples', '2', '--front', 'POS_Y', '--out', {str(out)!r}]\n"
+        f"runpy.run_path({str(script)!r}, run_name='__main__')\n"
+    )
+    env = dict(os.environ, NIFTY_GENERATOR="mocap-standin")
+    env.pop("PYTHONPATH", None)  # the script must find its add-on from its own folder
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                       timeout=240)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "keyed 'NIFTY Sit Chair'" in r.stdout and out.is_file()
