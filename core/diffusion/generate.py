@@ -241,11 +241,13 @@ def prepare_scene(request: GenerationRequest, models: InteractionModels) -> Prep
         skeleton = Skeleton.from_bone_lengths(np.asarray(request.bone_lengths))
 
     fronts = list(FRONTS) if request.front == "auto" else [request.front]
+    # one surface sample (the costly part on a dense mesh: every triangle's area), seen
+    # from each front's frame: the frames differ by a turn about the same origin
+    world_points = sample_mesh_points(vertices, faces, POINTS, request.seed).astype(np.float64)
     per_front = {}
-    for i, front in enumerate(fronts):
+    for front in fronts:
         world_from_object = object_frame_matrix(vertices, front)
-        local = (vertices - world_from_object[:3, 3]) @ world_from_object[:3, :3]
-        points = sample_mesh_points(local, faces, POINTS, request.seed + 7 * i)
+        points = ((world_points - world_from_object[:3, 3]) @ world_from_object[:3, :3]).astype(np.float32)
         per_front[front] = (torch.from_numpy(points), torch.from_numpy(person_from_world @ world_from_object).float())
     chosen = tuple(fronts[i % len(fronts)] for i in range(request.num_samples))
     start_state = models.start_pose.state(skeleton)
