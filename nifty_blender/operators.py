@@ -493,15 +493,20 @@ class NIFTY_OT_bone_map_fill(_BoneMapEditorBase, bpy.types.Operator):
                 self.report({"ERROR"}, retarget.unmappable_message(arm.name, names, maps)
                             + " Or fill the editor from the closest map, or Empty, and pick the bones by hand.")
                 return {"CANCELLED"}
-            bones, label = found.resolve(names), found.name
+            source = found
         elif self.source == "EMPTY":
-            bones, label = {}, "nothing"
+            source = None
         elif self.source in maps:
-            bones, label = maps[self.source].resolve(names), self.source
+            source = maps[self.source]
         else:
             self.report({"ERROR"}, f"the bone map '{self.source}' does not exist (any more)")
             return {"CANCELLED"}
+        import json
+
+        bones = source.resolve(names) if source is not None else {}
+        label = source.name if source is not None else "nothing"
         wm = context.window_manager.nifty
+        wm.bone_map_extras = json.dumps(retarget.map_extras(source, names)) if source is not None else ""
         wm.bone_rows.clear()
         for joint in retarget.JOINT_NAMES:
             row = wm.bone_rows.add()
@@ -578,8 +583,11 @@ class NIFTY_OT_bone_map_save_edited(_BoneMapEditorBase, bpy.types.Operator):
             folder = retarget.user_map_dir()
             if folder is None:
                 raise retarget.RetargetError("no preset folder: set the Cache folder in the add-on's preferences")
+            import json
+
+            extras = json.loads(context.window_manager.nifty.bone_map_extras or "{}")
             m = retarget.map_from_rows(name, editor_rows(context),
-                                       description=f"Made in the bone-map editor for '{arm.name}'")
+                                       description=f"Made in the bone-map editor for '{arm.name}'", extras=extras)
             # The rest pose must work with this map too (e.g. two joints on one head).
             retarget.align_rest(retarget.read_rig_rest(arm, m).joint_rest, bridge.template_offsets())
             path = os.path.join(str(folder), bpy.path.clean_name(name) + ".json")

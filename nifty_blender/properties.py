@@ -121,6 +121,8 @@ class NiftyRuntimeState(bpy.types.PropertyGroup):
     last_action: StringProperty(default="")
     bone_rows: CollectionProperty(type=NiftyBoneMapRow)
     bone_rows_armature: StringProperty(name="Editing", description="The armature the editor's rows are for")
+    bone_map_extras: StringProperty(default="", description="JSON: the root control, rest-joint bones and keyed "
+                                                            "properties of the map the rows were filled from")
     bone_map_name: StringProperty(name="Preset Name", default="My Rig",
                                   description="The name of the saved preset (and of its JSON file)")
 

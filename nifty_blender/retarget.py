@@ -300,9 +300,33 @@ def check_bone_rows(rows: dict, bone_names) -> MapCheck:
     return MapCheck(tuple(missing), duplicated, unknown, unmapped)
 
 
-def map_from_rows(name: str, rows: dict, description: str = "") -> BoneMap:
-    """A BoneMap of the editor's rows (exact bone names, so no prefixes)."""
-    return BoneMap(name=name, bones={j: rows[j] for j in JOINT_NAMES if rows.get(j)}, description=description)
+def map_extras(bone_map: BoneMap, bone_names) -> dict:
+    """What a map holds besides its joint -> bone rows (the root control, the bones whose
+    heads are the rest joints, the custom properties it keys), with this rig's actual
+    (prefixed) bone names: the editor keeps them when a map it was filled from is saved
+    as a preset. Entries naming bones the rig does not have are left out."""
+    names = set(bone_names)
+    prefix = bone_map.prefix_for(names)
+    full = lambda b: prefix + b if prefix + b in names else (b if b in names else None)  # noqa: E731
+    out = {}
+    if bone_map.root_bone and full(bone_map.root_bone):
+        out["root_bone"] = full(bone_map.root_bone)
+    positions = {j: full(b) for j, b in bone_map.positions.items() if full(b)}
+    if positions:
+        out["positions"] = positions
+    properties = {full(b): dict(v) for b, v in bone_map.properties.items() if full(b)}
+    if properties:
+        out["properties"] = properties
+    return out
+
+
+def map_from_rows(name: str, rows: dict, description: str = "", extras: dict | None = None) -> BoneMap:
+    """A BoneMap of the editor's rows (exact bone names, so no prefixes), plus the
+    ``map_extras`` of the map the rows were filled from."""
+    extras = extras or {}
+    return BoneMap(name=name, bones={j: rows[j] for j in JOINT_NAMES if rows.get(j)}, description=description,
+                   root_bone=str(extras.get("root_bone", "")), positions=dict(extras.get("positions", {})),
+                   properties={b: dict(v) for b, v in extras.get("properties", {}).items()})
 
 
 # --------------------------------------------------------------------------------------

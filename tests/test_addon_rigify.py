@@ -255,3 +255,25 @@ def test_rigify_map_round_trips_and_checks_its_properties():
                                                                   "bones", "positions"}
     with pytest.raises(retarget.RetargetError, match="properties"):
         retarget.BoneMap.from_dict({"bones": {"pelvis": "Hips"}, "properties": {"Hips": {"IK_FK": "FK"}}})
+
+
+def test_editor_keeps_the_root_control_rest_bones_and_switches_of_its_source_map(rigify_blend, tmp_path,
+                                                                                   monkeypatch):
+    """Fill the bone-map editor from the Rigify map, save it as a preset: the preset
+    still carries the torso root, the DEF rest-joint bones and the IK/FK switches."""
+    import json
+
+    _open(rigify_blend)
+    monkeypatch.setenv("NIFTY_BONE_MAP_DIR", str(tmp_path / "maps"))
+    rig = bpy.data.objects["rig"]
+    bpy.context.view_layer.objects.active = rig
+    bpy.context.scene.nifty.character = rig
+    assert bpy.ops.nifty.bone_map_fill(source="Rigify") == {"FINISHED"}
+    assert bpy.ops.nifty.bone_map_save_edited(name="My Rigify") == {"FINISHED"}
+    saved = json.loads((tmp_path / "maps" / "My_Rigify.json").read_text())
+    assert saved["root_bone"] == "torso"
+    assert saved["positions"]["pelvis"] == "DEF-spine"
+    assert set(saved["properties"]) == set(FK_SWITCHES)
+    preset = retarget.BoneMap.from_dict(saved)
+    assert preset.resolve([b.name for b in rig.data.bones]) == retarget.load_bone_maps()["Rigify"].resolve(
+        [b.name for b in rig.data.bones])
