@@ -89,20 +89,10 @@ def _quiet():
 
 
 def write_png(path, image) -> None:
-    """(H, W, 3) uint8 -> an RGB PNG file. As core.objects.preview.write_png, at zlib
-    level 6 (level 9 takes seconds on a rendered 960 x 540 picture, for 3 % less)."""
-    import struct
-    import zlib
+    """(H, W, 3) uint8 -> an RGB PNG: the one PNG writer, at the level for rendered frames."""
+    from core.objects.preview import write_png as _write_png
 
-    h, w, _ = image.shape
-    raw = b"".join(b"\x00" + image[row].tobytes() for row in range(h))
-
-    def chunk(tag: bytes, data: bytes) -> bytes:
-        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
-
-    png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-           + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b""))
-    Path(path).write_bytes(png)
+    _write_png(path, image, level=6)
 
 
 def _render_strip(bpy, scene, out_png: Path, frames=FRAMES, quiet=True) -> None:

@@ -53,8 +53,9 @@ _GLYPHS = {
 }
 
 
-def write_png(path, image: np.ndarray) -> None:
-    """(H, W, 3) uint8 -> an RGB PNG file (zlib only)."""
+def write_png(path, image: np.ndarray, level: int = 9) -> None:
+    """(H, W, 3) uint8 -> an RGB PNG file (zlib only, compression ``level`` 0-9: 9 for
+    small figures, 6 for rendered frames, where 9 takes seconds for ~3% less)."""
     h, w, _ = image.shape
     raw = b"".join(b"\x00" + image[row].tobytes() for row in range(h))
 
@@ -62,7 +63,7 @@ def write_png(path, image: np.ndarray) -> None:
         return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
 
     png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-           + chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b""))
+           + chunk(b"IDAT", zlib.compress(raw, level)) + chunk(b"IEND", b""))
     Path(path).write_bytes(png)
 
 
