@@ -74,21 +74,35 @@ def descend_x0(x0: torch.Tensor, objective: Callable[[torch.Tensor], torch.Tenso
     each candidate keeps a step only if it lowers its G, else it stays and its step size
     halves (monotone: G never goes up).
     """
-    alpha = torch.full((x0.shape[0],), float(config.alpha), dtype=x0.dtype)
-    for _ in range(config.iterations):
+    def value_and_grad(x: torch.Tensor, need_grad: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
+        if not need_grad:
+            with torch.no_grad():
+                return objective(x), None
         with torch.enable_grad():
-            x0_in = x0.detach().requires_grad_(True)
-            g0 = objective(x0_in)
-            (grad,) = torch.autograd.grad(g0.sum(), x0_in)
-        trial = x0 - (alpha * step_scale(g0.detach(), grad, config))[:, None, None] * grad
+            x_in = x.detach().requires_grad_(True)
+            g = objective(x_in)
+            (grad,) = torch.autograd.grad(g.sum(), x_in)
+        return g.detach(), grad
+
+    alpha = torch.full((x0.shape[0],), float(config.alpha), dtype=x0.dtype)
+    g0, grad = value_and_grad(x0, True)
+    for i in range(config.iterations):
+        trial = x0 - (alpha * step_scale(g0, grad, config))[:, None, None] * grad
+        last = i == config.iterations - 1
         if not config.backtrack:
             x0 = trial
+            if not last:
+                g0, grad = value_and_grad(x0, True)
             continue
-        with torch.no_grad():
-            g1 = objective(trial)
-        better = torch.isfinite(g1) & (g1 < g0.detach())
+        # the trial's value decides acceptance; its gradient is the next step's (one
+        # field pass per iteration, none wasted on the last)
+        g1, grad1 = value_and_grad(trial, not last)
+        better = torch.isfinite(g1) & (g1 < g0)
         x0 = torch.where(better[:, None, None], trial, x0)
         alpha = torch.where(better, alpha, alpha * 0.5)
+        if not last:
+            g0 = torch.where(better, g1, g0)
+            grad = torch.where(better[:, None, None], grad1, grad)
     return x0
 
 

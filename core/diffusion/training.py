@@ -201,6 +201,7 @@ def train_denoiser(
     abar = schedule.alphas_cumprod().float()
     n = len(shard)
     state_shape = tuple(shard.states.shape[1:])
+    dev = training_device(config)
 
     def loss_for_step(m: nn.Module, step: int, part: slice) -> torch.Tensor:
         g = torch.Generator().manual_seed(config.seed * 7919 + step)
@@ -210,7 +211,6 @@ def train_denoiser(
         noise = torch.randn((b,) + state_shape, generator=g)
         drop = torch.rand(b, generator=g) < model_config.cond_dropout
         rows, k, noise, drop = rows[part], k[part], noise[part], drop[part]
-        dev = training_device(config)
         cond = conditions_from_shard(shard, rows.numpy()).on(dev)
         # rows are read (and normalised) per batch: a memory-mapped dataset never loads whole
         x0 = model.normalize(torch.from_numpy(shard.states[rows.numpy()]).float().to(dev))

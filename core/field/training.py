@@ -147,6 +147,7 @@ def train_field(
     # the field sees only its first config.points points: gather those per batch
     table = torch.from_numpy(np.ascontiguousarray(shard.object_points[:, : field_config.points])).float()
     object_of = torch.from_numpy(shard.object_index)
+    dev = training_device(config.train)
     m = len(bank.rows)
 
     def loss_for_step(model, step: int, part: slice) -> torch.Tensor:
@@ -156,7 +157,6 @@ def train_field(
         x = random_rigid(bank.invalid[idx], config, g)
         target = bank.valid[idx] - x
         x, target, idx = x[part], target[part], idx[part]
-        dev = training_device(config.train)
         points = table[object_of[bank.rows[idx]]]
         return model(x.to(dev), target.to(dev), points.to(dev))  # forward = the L1 loss (DDP-friendly)
 
