@@ -36,7 +36,8 @@ def test_fitted_cmu_seats_touch_the_body_surface(cmu_dataset):
     from core.motion.motion import Motion
     from core.skeleton import Skeleton
 
-    anchors = anchors_from_list(cmu_dataset, action="sit")[:8]
+    # all sit anchors: with the capsule fit alone 69% touch, settled onto the body 94%
+    anchors = anchors_from_list(cmu_dataset, action="sit")
     d2o = []
     for a in anchors:
         v, f = a.object.mesh()
@@ -44,4 +45,4 @@ def test_fitted_cmu_seats_touch_the_body_surface(cmu_dataset):
                             approach=1)
         d2o.append(m.d2o_m)
         assert m.penetration_m <= 0.05
-    assert np.mean(np.array(d2o) <= 0.02) >= 0.75, d2o
+    assert np.mean(np.array(d2o) <= 0.02) >= 0.85, d2o
