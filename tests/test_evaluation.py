@@ -54,7 +54,7 @@ def test_motion_in_object_frame_matches_fk():
     shard = tiny_shard(2)
     scene = scenes_from_library("sit", 1, shard.states[0, 0], shard.offsets[0], seed=0)[0]
     states = torch.from_numpy(shard.states[1])
-    motion = motion_in_object_frame(states, scene)
+    motion = motion_in_object_frame(states, scene.object_pose, scene.offsets)
     rot, root = motion_from_pose_state(states.double()[None], 30.0)
     joints, _ = forward_kinematics(rot[0], root[0], torch.from_numpy(shard.offsets[1]).double())
     expect = to_object_frame(joints.reshape(1, -1, 3), torch.from_numpy(scene.object_pose)[None]).reshape(joints.shape)

@@ -12,6 +12,7 @@ import torch
 
 from core.anchors.anchor import AnchorPose, load_anchor_file, save_anchor_file
 from core.anchors.objects import ObjectSpec
+from core.errors import InputError
 from core.data.shard import load_dataset_dir
 from core.prior.base import NODE_FRAMES, PoseHistory, Proposal
 from core.rollout.body import sphere_points
@@ -111,10 +112,10 @@ def test_rollouts_are_deterministic():
     assert torch.equal(r1.root, r2.root) and r1.pruned == r2.pruned
 
 
-def _dataset(out: Path, units=None):
+def _dataset(out: Path, units=None, model=None):
     anchors = [standing_anchor(), standing_anchor(y=-0.7)]
     cfg = DatasetConfig("lift", seed=5, trees_per_anchor=2, val_fraction=0.0, rollout=SMALL)
-    res = run_units(out, anchors, GlideBack(), cfg)
+    res = run_units(out, anchors, model or GlideBack(), cfg)
     return res
 
 
@@ -138,6 +139,24 @@ def test_dataset_is_deterministic_resumable_and_loads(tmp_path):
     assert data.object_points.shape == (4, 5000, 3)
     # the first pose is at the canonical origin, facing +Y
     assert np.abs(data.states[:, 0, 330:332]).max() < 1e-5
+    # a folder made with one motion model is not continued with another
+    other = GlideBack()
+    other.name = "other"
+    with pytest.raises(InputError, match="motion model"):
+        _dataset(tmp_path / "a", model=other)
+
+
+def test_data_report_scores_the_body_surface(tmp_path):
+    from core.rollout.report import data_report
+
+    _dataset(tmp_path)
+    report = data_report(tmp_path, sample=8, surface_sample=4, real_skate=0.05)
+    surface = report["body_surface"]
+    assert surface["sampled"] == 4
+    # the anchors stand 0.7-0.8 m behind the box and the paths glide away from it: the
+    # body never enters the box and ends far from it
+    assert surface["approach_penetration_share_at_most_2cm"] == 1.0
+    assert surface["last_frame_d2o_share_at_most_2cm"] == 0.0 and surface["last_frame_d2o_p95_m"] > 0.3
 
 
 def test_anchor_file_round_trip(tmp_path):
@@ -150,3 +169,34 @@ def test_anchor_file_round_trip(tmp_path):
 
 def test_prune_reason_names_are_stable():
     assert REASONS == ("floor", "floating", "collision", "unnatural", "unlikely", "stationary")
+
+
+def _landing_node(anchor, away: float):
+    """(1, 30, 22, 3) the anchor's joints, the k-th frame before it ``away * k`` metres
+    further from the object (-y), the frame that follows, its rotations."""
+    joints = torch.from_numpy(anchor.joints()).float()
+    k = torch.arange(NODE_FRAMES, 0, -1, dtype=torch.float32)
+    node = joints[None] - torch.tensor([0.0, 1.0, 0.0])[None, None] * (away * k)[:, None, None]
+    rot = torch.eye(3).expand(1, NODE_FRAMES, 22, 3, 3)
+    return rot, node[None], joints[None]
+
+
+def test_the_landing_node_is_forgiven_what_the_anchor_itself_sinks_in():
+    from core.rollout.body import capsule_points
+    from core.rollout.prune import prune_check
+
+    a = standing_anchor(y=-0.12)             # the fitted box reaches into the capsule body
+    sdf = object_sdf(a)
+    joints = torch.from_numpy(a.joints()).float()
+    cp, cr = capsule_points(joints, a.offsets)
+    allowance = (cr - sdf(cp)).clamp_min(0.0)
+    assert 0.05 < float(allowance.max()) < 0.3
+    cost = torch.zeros(1)
+    collision = REASONS.index("collision")
+    rot, node, nxt = _landing_node(a, 0.001)   # backs off 1 mm a frame: still deep in
+    check = lambda allow: int(prune_check(rot, node, nxt, cost, sdf, a.offsets, landing=True, exclude_hands=False,
+                                          landing_allowance=allow)[0])
+    assert check(None) == collision
+    assert check(allowance) == -1
+    rot, node, nxt = _landing_node(a, -0.004)  # comes from inside the box: deeper than the anchor
+    assert check(allowance) == collision

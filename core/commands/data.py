@@ -29,7 +29,10 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--trees-per-anchor", type=int, default=3)
     p.add_argument("--max-anchors", type=int, default=None, help="use only the first anchors (quick runs)")
-    p.add_argument("--model", choices=("matching",), default="matching")
+    p.add_argument("--model", choices=("matching", "humor"), default="matching",
+                   help="time-reversed motion model: reverse motion matching (default) or the HuMoR-style CVAE")
+    p.add_argument("--humor-weights", type=Path, default=None,
+                   help="--model humor: folder of humor.pt (default: the shipped core/weights/humor)")
     p.add_argument("--merge", action="store_true", help="check completeness and write summary.json")
     p.add_argument("--mocap-dir", type=Path, default=None)
     p.add_argument("--quiet", action="store_true")
@@ -62,14 +65,20 @@ def load_anchors(action: str, anchors_path: Path | None, mocap_dir: Path | None 
     return anchors[:max_anchors] if max_anchors else anchors
 
 
-def build_model(name: str, mocap_dir: Path | None = None):
+def build_model(name: str, mocap_dir: Path | None = None, humor_weights: Path | None = None):
     import torch
 
+    torch.set_num_threads(1)
+    if name == "humor":
+        from core.prior.humor.reverse_model import HumorReverseModel
+        from core.prior.humor.weights import load_humor
+
+        folder = humor_weights or Path(__file__).resolve().parents[1] / "weights" / "humor"
+        return HumorReverseModel(load_humor(folder))
     from core.io.mocap_dataset import load_mocap_dataset
     from core.prior.database import MotionDatabase
     from core.prior.matching import ReverseMotionMatching
 
-    torch.set_num_threads(1)
     return ReverseMotionMatching(MotionDatabase.from_mocap(load_mocap_dataset(mocap_dir)))
 
 
@@ -89,7 +98,7 @@ def _run(args: argparse.Namespace) -> int:
     anchors = load_anchors(args.action, args.anchors, args.mocap_dir, args.max_anchors)
     if not anchors:
         raise InputError(f"no {args.action} anchors to grow from")
-    model = build_model(args.model, args.mocap_dir)
+    model = build_model(args.model, args.mocap_dir, args.humor_weights)
     config = DatasetConfig(args.action, args.seed, args.trees_per_anchor)
 
     def progress(unit, stats):

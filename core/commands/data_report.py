@@ -15,6 +15,8 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--plots", type=Path, default=None, help="write data_<action>_tree.png and data_<action>_examples.png here")
     p.add_argument("--sample", type=int, default=600, help="sequences sampled for the per-motion metrics")
+    p.add_argument("--surface-sample", type=int, default=120,
+                   help="of those, sequences scored on the body surface (approach penetration, last-frame D2O)")
     p.set_defaults(handler=_run)
 
 
@@ -24,7 +26,7 @@ def _run(args: argparse.Namespace) -> int:
 
     if not _shard_files(args.dir):
         raise InputError(f"no dataset shards under {str(args.dir)!r} (expected train/ and val/ with shard-*.npz)")
-    report = data_report(args.dir, sample=args.sample)
+    report = data_report(args.dir, sample=args.sample, surface_sample=args.surface_sample)
     if args.plots is not None:
         args.plots.mkdir(parents=True, exist_ok=True)
         files = _shard_files(args.dir)

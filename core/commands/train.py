@@ -46,6 +46,10 @@ def _configure(p: argparse.ArgumentParser) -> None:
     # field
     p.add_argument("--denoiser", type=Path, default=None, help="field: folder with the trained denoiser weights")
     p.add_argument("--kind", choices=("offset", "distance", "nearest_anchor"), default="offset")
+    p.add_argument("--bank-motions", type=int, default=None,
+                   help="field: training motions the bank is built from (0 = all; default 4000)")
+    p.add_argument("--scale-jitter", type=float, default=None,
+                   help="field: scale the pose and the object together by 1 +- this (default 0)")
     p.add_argument("--name", default=None, help="weights name (default: denoiser / field / field_<kind>)")
 
 
@@ -107,6 +111,8 @@ def _run(args: argparse.Namespace) -> int:
         train=TrainConfig(steps=args.steps, batch_size=args.batch, lr=args.lr or 5e-5, one_cycle=True, seed=args.seed,
                           checkpoint_every=args.checkpoint_every, threads=args.threads, weight_decay=0.0,
                           device=args.device),
+        **{name: value for name, value in (("bank_motions", args.bank_motions), ("max_scale", args.scale_jitter))
+           if value is not None},
     )
     field = train_field(shard, denoiser, None if args.kind == "nearest_anchor" else FieldConfig(kind=args.kind),
                         config, args.out / name, dist_info=dist_info)

@@ -45,18 +45,19 @@ class SceneResult:
     seconds: float
 
 
-def motion_in_object_frame(states: torch.Tensor, scene: TestScene, fps: float = 30.0):
-    """(F, 336) pose states (person canonical frame) -> ``Motion`` in the object's frame."""
+def motion_in_object_frame(states: torch.Tensor, object_pose: np.ndarray, offsets: np.ndarray, fps: float = 30.0):
+    """(F, 336) pose states (person canonical frame), R_o (4, 4) object -> person, the
+    skeleton's (22, 3) offsets -> ``Motion`` in the object's frame."""
     from core.motion.motion import Motion
     from core.motion.pose_state import motion_from_pose_state
     from core.skeleton import Skeleton
 
     rot, root = motion_from_pose_state(states.double()[None], fps)
     rot, root = rot[0].numpy().copy(), root[0].numpy()
-    inv = np.linalg.inv(scene.object_pose)
+    inv = np.linalg.inv(np.asarray(object_pose, dtype=np.float64))
     rot[:, 0] = inv[:3, :3] @ rot[:, 0]
     root = root @ inv[:3, :3].T + inv[:3, 3]
-    return Motion.from_matrices(rot, root, Skeleton(scene.offsets), fps)
+    return Motion.from_matrices(rot, root, Skeleton(np.asarray(offsets, dtype=np.float64)), fps)
 
 
 def _metrics(states: torch.Tensor, scene: TestScene, action: str, settings: EvalSettings) -> dict:
@@ -64,7 +65,7 @@ def _metrics(states: torch.Tensor, scene: TestScene, action: str, settings: Eval
     from core.metrics.object_geometry import object_geometry
 
     obj = object_geometry(scene.vertices, scene.faces)
-    m = compute_metrics(motion_in_object_frame(states, scene), action=action, obj=obj,
+    m = compute_metrics(motion_in_object_frame(states, scene.object_pose, scene.offsets), action=action, obj=obj,
                         penetration_method=settings.penetration_method)
     return m.as_dict()
 

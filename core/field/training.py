@@ -39,6 +39,7 @@ class FieldTrainConfig:
     max_shift: float = 0.6           # metres on the floor
     max_lift: float = 0.1            # metres up or down
     untransformed_share: float = 0.25
+    max_scale: float = 0.0           # the pose, its target and the object scaled together by 1 +- this
 
 
 @dataclass(frozen=True)
@@ -156,8 +157,13 @@ def train_field(
         idx = torch.randint(0, m, (b,), generator=g)
         x = random_rigid(bank.invalid[idx], config, g)
         target = bank.valid[idx] - x
-        x, target, idx = x[part], target[part], idx[part]
         points = table[object_of[bank.rows[idx]]]
+        # a world scaled about the object's floor origin is still a valid interaction (a
+        # taller person on a taller seat): it teaches the field to read the object's
+        # size instead of memorising the few training seats
+        scale = 1 + (torch.rand(b, 1, 1, generator=g) * 2 - 1) * config.max_scale
+        x, target, points = x * scale, target * scale, points * scale
+        x, target, points = x[part], target[part], points[part]
         return model(x.to(dev), target.to(dev), points.to(dev))  # forward = the L1 loss (DDP-friendly)
 
     run_training(field, loss_for_step, config.train, out_dir, dist_info, log)

@@ -140,12 +140,13 @@ def _write_json(path: Path, data) -> None:
     os.replace(tmp, path)
 
 
-def prepare_dataset_dir(out: Path, anchors: list[AnchorPose], config: DatasetConfig) -> dict:
+def prepare_dataset_dir(out: Path, anchors: list[AnchorPose], config: DatasetConfig, model_name: str = "matching") -> dict:
     out.mkdir(parents=True, exist_ok=True)
     (out / "train").mkdir(exist_ok=True)
     (out / "val").mkdir(exist_ok=True)
     manifest = {"format": "nifty-interaction-dataset", "version": 1, "action": config.action, "seed": config.seed,
                 "trees_per_anchor": config.trees_per_anchor, "units": len(anchors) * config.trees_per_anchor,
+                "model": model_name,
                 "rollout": asdict(config.rollout),
                 "anchors": [{"id": i, "name": a.name, "split": "val" if is_validation(a.name, config.val_fraction) else "train"}
                             for i, a in enumerate(anchors)]}
@@ -153,9 +154,10 @@ def prepare_dataset_dir(out: Path, anchors: list[AnchorPose], config: DatasetCon
     if path.exists():
         old = json.loads(path.read_text())
         keep = {k: old.get(k) for k in ("action", "seed", "trees_per_anchor", "anchors")}
+        keep["model"] = old.get("model", "matching")  # datasets from before the CVAE were all matching
         if keep != {k: manifest[k] for k in keep}:
             raise InputError(f"{os.fspath(out)!r} holds a dataset made with other settings (action, seed, "
-                             "trees or anchors): use another --out folder or delete it")
+                             "trees, anchors or motion model): use another --out folder or delete it")
     else:
         _write_json(path, manifest)
         save_anchor_file(out / "anchors.json", anchors)
@@ -170,7 +172,7 @@ def shard_path(out: Path, manifest: dict, unit: int) -> Path:
 def run_units(out: Path, anchors: list[AnchorPose], model, config: DatasetConfig, shard: tuple[int, int] = (0, 1),
               progress=None) -> dict:
     """Generate every unit of this process's share that is not yet on disk."""
-    manifest = prepare_dataset_dir(out, anchors, config)
+    manifest = prepare_dataset_dir(out, anchors, config, getattr(model, "name", "matching"))
     index, count = shard
     done = skipped = sequences = 0
     start = time.perf_counter()

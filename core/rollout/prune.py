@@ -6,8 +6,10 @@ Reasons, checked in this order (the first that applies is recorded):
 * ``floating``: for ``float_frames`` consecutive frames the lowest joint is more than
   ``float_height`` above the floor while nothing rests on the object.
 * ``collision``: the body goes into the object: where the body lands (the node next to
-  the anchor) the capsule body, by more than ``landing_tolerance`` (the hands of a
-  lift excepted: they grasp); elsewhere the joint spheres, by more than
+  the anchor) the capsule body, by more than ``landing_tolerance`` beyond what the
+  anchor pose itself sinks into its fitted object (``landing_allowance``: the seat is
+  fitted to the body surface, which the capsules overshoot; the hands of a lift
+  excepted: they grasp); elsewhere the joint spheres, by more than
   ``sphere_tolerance``.
 * ``unnatural``: a joint limit is broken: a knee bent forwards (hyperextended) by more
   than ``knee_limit`` rad about its lateral axis (one real CMU frame in 200,000 does),
@@ -58,9 +60,12 @@ def _max_run(mask: torch.Tensor) -> torch.Tensor:
 
 
 def prune_check(rotations: torch.Tensor, joints: torch.Tensor, next_joints: torch.Tensor, cost: torch.Tensor,
-                sdf, offsets, *, landing: bool, exclude_hands: bool, config: PruneConfig = PruneConfig()) -> torch.Tensor:
+                sdf, offsets, *, landing: bool, exclude_hands: bool, config: PruneConfig = PruneConfig(),
+                landing_allowance: torch.Tensor | None = None) -> torch.Tensor:
     """Args: rotations (N, F, 22, 3, 3), joints (N, F, 22, 3) of the node, next_joints
-    (N, 22, 3) the frame that follows it, cost (N,), sdf: a callable (..., 3) -> (...).
+    (N, 22, 3) the frame that follows it, cost (N,), sdf: a callable (..., 3) -> (...),
+    landing_allowance (C*S,) per capsule point (``capsule_points``' order), metres the
+    anchor pose itself goes into the object (>= 0), forgiven in the landing node.
     Returns (N,) int64: -1 = keep, else the index of the reason in ``REASONS``."""
     n = joints.shape[0]
     reason = torch.full((n,), -1, dtype=torch.int64)
@@ -78,6 +83,8 @@ def prune_check(rotations: torch.Tensor, joints: torch.Tensor, next_joints: torc
     if landing:
         cp, cr = capsule_points(joints, offsets)
         pen = cr - sdf(cp)                                             # (N, F, C*S)
+        if landing_allowance is not None:
+            pen = pen - landing_allowance.to(pen.dtype)
         if exclude_hands:
             from core.anchors.fit import HAND_PARTS, _part_mask
 

@@ -13,7 +13,13 @@ Figures (``data_report(dir)`` returns them as one dict, the command prints or du
   clips, cut into 150-frame windows);
 * penetration of the body into the object (capsule body, ``core.rollout.body``; the
   hands of a lift excepted, they grasp): per motion the deepest over all frames, and
-  the share at or below 2 cm;
+  the share at or below 2 cm -- a coarse, conservative figure: the capsules are fatter
+  than the body and the seated last frame counts;
+* on the body surface (``core.metrics``, the paper's definitions, against the object
+  mesh; a seeded sub-sample of ``surface_sample`` motions): the penetration during the
+  approach (the object's surface points inside the posed body over the first N_A
+  frames) and the last frame's body-to-object distance (D2O), each as the share at or
+  below 2 cm -- the figures the issue's bars and the model's evaluation use;
 * stationary: the longest stretch before the last second in which the pelvis moves
   slower than 0.1 m/s, and the share of motions where it exceeds 1 s;
 * the largest last-frame-to-anchor error (metres).
@@ -34,6 +40,7 @@ from core.metrics.foot_skate import foot_skating
 from core.motion.pose_state import joint_positions_from_pose_state
 
 SAMPLE_SEQUENCES = 600
+SURFACE_SEQUENCES = 120   # body-surface metrics cost ~0.2 s a motion
 
 
 def _shard_files(root: Path) -> list[Path]:
@@ -56,7 +63,8 @@ def _to_object(joints: np.ndarray, r_o: np.ndarray) -> np.ndarray:
     return (joints - r_o[:3, 3]) @ r_o[:3, :3]
 
 
-def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int = 0, real_skate: float | None = None) -> dict:
+def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int = 0, real_skate: float | None = None,
+                surface_sample: int = SURFACE_SEQUENCES) -> dict:
     from core.rollout.body import capsule_points
     from core.anchors.fit import HAND_PARTS, _part_mask
 
@@ -73,7 +81,7 @@ def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int =
     start_d, bearings = [], []
     rng = np.random.default_rng(seed)
     per_file = max(1, sample // max(1, len(files)))
-    skate, pen, still, last_err = [], [], [], []
+    skate, pen, still, last_err, surface_jobs = [], [], [], [], []
     for p in files:
         sh = InteractionShard.load(p)
         st = json.loads(p.with_suffix(".json").read_text())
@@ -97,6 +105,7 @@ def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int =
             if sh.action == "lift":
                 depth = depth[:, ~_part_mask(offsets, HAND_PARTS)]
             pen.append(max(0.0, float(depth.max())))
+            surface_jobs.append((p, int(i)))
             speed = np.linalg.norm(np.diff(j[:, 0, :2], axis=0), axis=-1) * 30.0
             slow = speed[:-30] < 0.1
             run = best = 0
@@ -104,6 +113,7 @@ def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int =
                 run = run + 1 if s else 0
                 best = max(best, run)
             still.append(best / 30.0)
+    surface = _surface_figures(surface_jobs, surface_sample, rng)
     start_d = np.concatenate(start_d) if start_d else np.zeros(0)
     bearings = np.concatenate(bearings) if bearings else np.zeros(0)
     sectors = np.histogram((bearings + 22.5) % 360, bins=8, range=(0, 360))[0]
@@ -124,10 +134,41 @@ def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int =
         "penetration_m": {"share_at_most_2cm": float((pen <= 0.02).mean()) if len(pen) else None,
                           "p95": float(np.quantile(pen, 0.95)) if len(pen) else None,
                           "max": float(pen.max()) if len(pen) else None},
+        "body_surface": surface,
         "stationary_s": {"max": float(still.max()) if len(still) else None,
                          "share_over_1s": float((still > 1.0).mean()) if len(still) else None},
         "max_last_frame_to_anchor_error_m": float(np.nanmax(last_err)) if last_err else None,
     }
+
+
+def _surface_figures(jobs: list[tuple[Path, int]], count: int, rng: np.random.Generator) -> dict:
+    """Approach penetration and last-frame D2O on the body surface (``core.metrics``) of
+    a seeded sub-sample of the (shard, row) ``jobs``."""
+    from core.evaluation.protocol import motion_in_object_frame
+    from core.metrics.evaluate import compute_metrics
+    from core.metrics.object_geometry import object_geometry
+
+    if not jobs or count <= 0:
+        return {"sampled": 0}
+    picks = sorted(rng.choice(len(jobs), min(count, len(jobs)), replace=False).tolist())
+    pen, d2o, shards, geometry = [], [], {}, {}
+    for k in picks:
+        path, row = jobs[k]
+        if path not in shards:
+            shards[path] = InteractionShard.load(path)
+            spec = ObjectSpec.from_json(json.loads(path.with_suffix(".json").read_text())["object"])
+            geometry[path] = object_geometry(*spec.mesh())
+        sh = shards[path]
+        motion = motion_in_object_frame(torch.from_numpy(sh.states[row]), sh.object_pose[row], sh.offsets[row], sh.fps)
+        m = compute_metrics(motion, action=sh.action, obj=geometry[path], penetration_method="pseudonormal")
+        pen.append(m.penetration_m)
+        d2o.append(m.d2o_m)
+    pen, d2o = np.array(pen), np.array(d2o)
+    return {"sampled": len(picks),
+            "approach_penetration_share_at_most_2cm": float((pen <= 0.02).mean()),
+            "approach_penetration_p95_m": float(np.quantile(pen, 0.95)),
+            "last_frame_d2o_share_at_most_2cm": float((d2o <= 0.02).mean()),
+            "last_frame_d2o_p95_m": float(np.quantile(d2o, 0.95))}
 
 
 def plot_tree(shard_path: str | Path, out_png: str | Path, extent: float = 6.5) -> None:

@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from core.prior.base import NODE_FRAMES, PoseHistory, ReverseMotionModel, TrajectoryGoal
+from core.rollout.body import capsule_points
 from core.rollout.prune import REASONS, PruneConfig, prune_check
 from core.skeleton import forward_kinematics
 
@@ -69,6 +70,10 @@ def grow_tree(anchor_rotations: torch.Tensor, anchor_root: torch.Tensor, offsets
     a_rot = anchor_rotations.float()[None, None]
     a_root = anchor_root.float()[None, None]
     a_joints, _ = forward_kinematics(a_rot, a_root, offsets_t)
+    # what the anchor pose itself sinks into its object (capsules are fatter than the
+    # body surface the object was fitted to): the landing node is forgiven that much
+    cp, cr = capsule_points(a_joints[0, 0], offsets_np)
+    allowance = (cr - sdf(cp)).clamp_min(0.0)
     # depth-0 "node": the anchor frame
     levels = [dict(rot=a_rot, root=a_root, joints=a_joints, parent=torch.zeros(1, dtype=torch.int64),
                    goal=torch.zeros(1, 2))]
@@ -101,7 +106,8 @@ def grow_tree(anchor_rotations: torch.Tensor, anchor_root: torch.Tensor, offsets
             prop = model.propose_previous(history, TrajectoryGoal(goal, torch.zeros(2), config.landing_goal_weight if depth == 1 else 1.0), generator, 1)
             joints, _ = forward_kinematics(prop.rotations, prop.root, offsets_t)
             reason = prune_check(prop.rotations, joints, parent["joints"][rows, 0], prop.cost, sdf, offsets_np,
-                                 landing=depth == 1, exclude_hands=exclude_hands, config=config.prune)
+                                 landing=depth == 1, exclude_hands=exclude_hands, config=config.prune,
+                                 landing_allowance=allowance)
             for k, name in enumerate(REASONS):
                 pruned[name] += int((reason == k).sum())
             keep = []
