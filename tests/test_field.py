@@ -67,3 +67,27 @@ def test_field_training_reduces_error():
     assert err["after_m"] < 0.5 * err["before_m"]
     assert valid_poses(shard).shape == (6, 23, 3)
     assert isinstance(train_field(shard, den, None, cfg), NearestAnchorField)
+
+
+def test_nearest_surface_vector_points_at_the_nearest_object_point():
+    from core.field.model import nearest_surface_vector
+
+    pts = torch.tensor([[[0.0, 0.0, 0.45], [1.0, 0.0, 0.45], [0.0, 1.0, 0.0]]])
+    pose = torch.tensor([[[0.1, 0.0, 0.55], [0.1, 0.9, 0.1], [0.9, 0.2, 0.5]]], requires_grad=True)
+    v = nearest_surface_vector(pose, pts)
+    expect = torch.tensor([[[-0.1, 0.0, -0.1], [-0.1, 0.1, -0.1], [0.1, -0.2, -0.05]]])
+    assert torch.allclose(v, expect, atol=1e-6)
+    v.sum().backward()                       # the nearest point held fixed: d(v)/d(pose) = -1
+    assert torch.allclose(pose.grad, -torch.ones_like(pose))
+
+
+def test_a_local_field_sees_where_the_object_is():
+    torch.manual_seed(0)
+    field = InteractionField(FieldConfig(d_model=32, layers=1, local=True, points=8, local_points=50))
+    pose, pts = torch.randn(2, 23, 3), torch.randn(2, 50, 3)
+    token = field.encode_object(pts)
+    moved = pts.clone()
+    moved[:, 8:] += 0.3                      # outside what the PointNet sees: only the local vectors change
+    assert torch.equal(token, field.encode_object(moved))
+    assert not torch.allclose(field.predict(pose, pts, token), field.predict(pose, moved, token))
+    assert FieldConfig(local=True).local and not FieldConfig().local

@@ -201,3 +201,20 @@ def test_training_resumes_from_checkpoint(clips, tmp_path):
     _, resumed, _ = train_humor(clips, TINY, cfg, tmp_path / "b", log=None)
     assert resumed == pytest.approx(full, rel=1e-5)
     assert (tmp_path / "b" / "humor.pt").exists() and (tmp_path / "b" / "losses.csv").exists()
+
+
+def test_rollout_evaluation_is_seeded_and_keeps_bones(trained):
+    from types import SimpleNamespace
+
+    from core.prior.humor.evaluate import evaluate_rollouts
+
+    walk = synthetic_walk(200)
+    dataset = SimpleNamespace(clips=[SimpleNamespace(info=SimpleNamespace(clip="walk"), motion=walk)])
+    rows = [SimpleNamespace(clip="walk", frame=170), SimpleNamespace(clip="walk", frame=160)]
+    first = evaluate_rollouts(trained[0], dataset, rows, goal_distance=3.0)
+    again = evaluate_rollouts(trained[0], dataset, rows, goal_distance=3.0)
+    s = first["summary"]
+    assert s["rollouts"] == 2 and s["goal_m"] == 3.0
+    assert [r.get("skate") for r in first["rollouts"]] == [r.get("skate") for r in again["rollouts"]]
+    if s["bone_drift_max_m"] is not None:         # FK of predicted rotations: lengths cannot drift
+        assert s["bone_drift_max_m"] < 1e-4

@@ -50,6 +50,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
                    help="field: training motions the bank is built from (0 = all; default 4000)")
     p.add_argument("--scale-jitter", type=float, default=None,
                    help="field: scale the pose and the object together by 1 +- this (default 0)")
+    p.add_argument("--local", action="store_true",
+                   help="field: each pose point also sees the vector to its nearest object point")
     p.add_argument("--name", default=None, help="weights name (default: denoiser / field / field_<kind>)")
 
 
@@ -114,7 +116,7 @@ def _run(args: argparse.Namespace) -> int:
         **{name: value for name, value in (("bank_motions", args.bank_motions), ("max_scale", args.scale_jitter))
            if value is not None},
     )
-    field = train_field(shard, denoiser, None if args.kind == "nearest_anchor" else FieldConfig(kind=args.kind),
+    field = train_field(shard, denoiser, None if args.kind == "nearest_anchor" else FieldConfig(kind=args.kind, local=args.local),
                         config, args.out / name, dist_info=dist_info)
     if dist_info.is_main:
         component = "nearest_anchor_field" if args.kind == "nearest_anchor" else "field"

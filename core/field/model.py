@@ -8,6 +8,9 @@ that is zero for a valid interaction pose; guidance descends its gradient.
   is a valid interaction pose; energy = ||dX||^2 (sum over the 69 numbers). A small
   transformer: one token per pose point (its position plus a learned point embedding)
   and one object token (a PointNet over the points), so one field serves many objects.
+  With ``local=True`` (our addition, the default weights' choice) each pose point's
+  token also gets the vector to its nearest object point: on held-out seats the
+  object token alone left the field's zero a few cm off the seat (see the model cards).
 * ``DistanceField`` (ablation): the same network predicting one number, the distance
   ||Y - X|| to a valid pose; energy = distance^2.
 * ``NearestAnchorField`` (ablation, non-parametric): the offset to the nearest training
@@ -41,6 +44,8 @@ class FieldConfig:
     ff_mult: int = 2
     dropout: float = 0.0
     points: int = 256             # object points the PointNet sees (the first ones: a uniform subset)
+    local: bool = False           # also give each pose point the vector to its nearest object point
+    local_points: int = 1024      # object points that nearest vector is found among
 
     def __post_init__(self):
         if self.kind not in ("offset", "distance"):
@@ -64,7 +69,7 @@ class InteractionField(nn.Module):
         self.config = config
         d = config.d_model
         self.points = PointNet(d)
-        self.pose_in = nn.Linear(3, d)
+        self.pose_in = nn.Linear(6 if config.local else 3, d)
         self.embedding = nn.Parameter(torch.randn(POSE_POINTS + 1, d) * 0.02)
         layer = nn.TransformerEncoderLayer(
             d, config.heads, config.ff_mult * d, config.dropout, activation="gelu", batch_first=True, norm_first=True
@@ -82,7 +87,10 @@ class InteractionField(nn.Module):
         """(B, 23, 3) -> offsets (B, 23, 3) or distances (B,)."""
         if object_token is None:
             object_token = self.encode_object(object_points)
-        tokens = torch.cat([object_token[:, None], self.pose_in(pose)], dim=1) + self.embedding
+        features = pose
+        if self.config.local:
+            features = torch.cat([pose, nearest_surface_vector(pose, object_points[:, : self.config.local_points])], dim=-1)
+        tokens = torch.cat([object_token[:, None], self.pose_in(features)], dim=1) + self.embedding
         h = self.norm(self.encoder(tokens))
         if self.config.kind == "offset":
             return self.out(h[:, 1:])
@@ -104,6 +112,20 @@ class InteractionField(nn.Module):
         if self.config.kind == "offset":
             return (out - target).abs().mean()
         return (out - target.flatten(1).norm(dim=-1)).abs().mean()
+
+
+def nearest_surface_vector(pose: torch.Tensor, object_points: torch.Tensor) -> torch.Tensor:
+    """(B, N, 3) pose points, (B, P, 3) object points -> (B, N, 3) the vector from each
+    pose point to its nearest object point.
+
+    Why: the global object token says what the object is, but whether a pose rests on
+    it is local (the pelvis a hand's width over the seat, the hands at the box's sides);
+    with this vector the field reads that directly and the same rule holds for seats it
+    has not seen. Differentiable in the pose (the nearest point is held fixed)."""
+    d = torch.cdist(pose, object_points.to(pose.dtype))                      # (B, N, P)
+    idx = d.argmin(dim=-1)                                                   # (B, N)
+    nearest = torch.gather(object_points.to(pose.dtype), 1, idx[..., None].expand(-1, -1, 3))
+    return nearest - pose
 
 
 class NearestAnchorField(nn.Module):

@@ -145,8 +145,10 @@ def train_field(
     bank = build_bank(shard, denoiser, config.levels, config.train.seed, motions=config.bank_motions)
     torch.manual_seed(config.train.seed)
     field = InteractionField(field_config)
-    # the field sees only its first config.points points: gather those per batch
-    table = torch.from_numpy(np.ascontiguousarray(shard.object_points[:, : field_config.points])).float()
+    # the field sees only its first points (config.points; local_points with local
+    # features): gather those per batch
+    seen = max(field_config.points, field_config.local_points if field_config.local else 0)
+    table = torch.from_numpy(np.ascontiguousarray(shard.object_points[:, :seen])).float()
     object_of = torch.from_numpy(shard.object_index)
     dev = training_device(config.train)
     m = len(bank.rows)
