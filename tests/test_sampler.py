@@ -167,6 +167,32 @@ def test_field_guidance_objective_is_differentiable(setup):
     assert res.scores.shape == (2,) and torch.isfinite(res.scores).all()
 
 
+def test_sum_guidance_adds_the_anchor_term_and_ranks_by_the_sum(setup):
+    from core.field.model import NearestAnchorField
+    from core.guidance import SumGuidance, interaction_guidance
+
+    model, cond = setup
+    torch.manual_seed(0)
+    a, b = NearestAnchorField(torch.randn(5, 23, 3)), NearestAnchorField(torch.randn(4, 23, 3))
+    config = GuidanceConfig(alpha=0.1)
+    states = torch.randn(1, 30, 336, dtype=torch.float64) * 0.1
+    c2 = cond
+    ga, gb = FieldGuidance(a, config), FieldGuidance(b, config)
+    total = interaction_guidance(a, config, b, 0.5)
+    assert isinstance(total, SumGuidance)
+    want = ga.objective(states, c2, ga.prepare(c2)) + 0.5 * gb.objective(states, c2, gb.prepare(c2))
+    torch.testing.assert_close(total.objective(states, c2, total.prepare(c2)), want)
+    assert isinstance(interaction_guidance(a, config), FieldGuidance)
+    with pytest.raises(ValueError):
+        interaction_guidance(a, config, b, -1.0)
+    with pytest.raises(ValueError):
+        interaction_guidance(a, config, None, 1.0)
+    res = _run(model, cond, 0, guidance=total, num_samples=2)
+    final = torch.cat([total.objective(res.states[i:i + 1].double(), c2, total.prepare(c2)) for i in range(2)])
+    torch.testing.assert_close(res.scores.double(), final, rtol=1e-4, atol=1e-6)
+    assert int(res.best) == int(final.argmin())
+
+
 def test_guidance_config_validates():
     with pytest.raises(ValueError):
         GuidanceConfig(gradient="bogus")

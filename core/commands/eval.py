@@ -10,8 +10,11 @@ Metrics (``core.metrics``, body surface against the object mesh): foot skate (cm
 frame), %D2O <= 2 cm and D2O p95 (last frame), %penetration <= 2 cm during the approach
 (over the motions that reach the object), the final guidance score G, seconds per scene.
 
-Rows: guided best-of-N (NIFTY), guided first candidate, unguided (alpha 0, the same
-weights), and each field ablation found in the weights folder (``--ablations``).
+Rows: guided best-of-N (NIFTY: the guidance the weights' defaults.json asks for -- the
+learned field, plus the nearest-anchor field's energy where ``anchor_weight`` > 0),
+guided first candidate, unguided (alpha 0, the same weights), and with ``--ablations``
+the learned field alone (where the default adds the anchor term) and each field
+ablation found in the weights folder.
 """
 
 from __future__ import annotations
@@ -45,6 +48,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cfg", type=float, default=None)
     p.add_argument("--gradient", choices=("x0", "input"), default="x0")
     p.add_argument("--iterations", type=int, default=None, help="guidance steps per sampler step (x0 mode)")
+    p.add_argument("--anchor-weight", type=float, default=None,
+                   help="nearest-anchor field's energy added to the learned field's (default: the weights' defaults.json)")
     p.add_argument("--ancestral", action="store_true")
     p.add_argument("--weights", type=Path, default=None)
     p.add_argument("--data", type=Path, default=None,
@@ -78,17 +83,20 @@ def _run(args: argparse.Namespace) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     models = load_models(args.action, str(args.weights) if args.weights else None)
+    folder = args.weights or (Path(__file__).resolve().parents[1] / "weights" / args.action)
     d = models.defaults
     settings = EvalSettings(
         samples=args.samples, seed=args.seed, steps=args.steps or d.steps,
         alpha=d.guidance if args.guidance is None else args.guidance, cfg=d.cfg if args.cfg is None else args.cfg,
         gradient=args.gradient, ancestral=args.ancestral,
         iterations=d.guidance_iterations if args.iterations is None else args.iterations,
+        anchor_weight=d.anchor_weight if args.anchor_weight is None else args.anchor_weight,
     )
     scenes = make_scenes(args.action, args.scenes, args.seed, args.data, models)
     log = None if args.json else (lambda m: print(m, file=sys.stderr))
     table = {}
-    guided = evaluate_scenes(models.denoiser, models.field, scenes, args.action, settings, log)
+    anchor_field = load_field(folder, "field_nearest_anchor") if settings.anchor_weight > 0 else None
+    guided = evaluate_scenes(models.denoiser, models.field, scenes, args.action, settings, log, anchor_field)
     table["NIFTY (guided, best of N)"] = summary_row(guided, "best")
     table["guided, first candidate"] = summary_row(guided, "first")
     if not args.no_unguided:
@@ -96,10 +104,14 @@ def _run(args: argparse.Namespace) -> int:
                                    EvalSettings(**{**asdict(settings), "alpha": 0.0, "samples": 1}), log)
         table["unguided (Cond. MDM)"] = summary_row(unguided, "first")
     if args.ablations:
-        folder = args.weights or (Path(__file__).resolve().parents[1] / "weights" / args.action)
+        alone = EvalSettings(**{**asdict(settings), "anchor_weight": 0.0})
+        if settings.anchor_weight > 0:
+            rows = evaluate_scenes(models.denoiser, models.field, scenes, args.action, alone, log)
+            table["learned field alone, best of N"] = summary_row(rows, "best")
+            table["learned field alone, first candidate"] = summary_row(rows, "first")
         for name, label in ABLATIONS:
             if (Path(folder) / f"{name}.pt").exists():
-                rows = evaluate_scenes(models.denoiser, load_field(folder, name), scenes, args.action, settings, log)
+                rows = evaluate_scenes(models.denoiser, load_field(folder, name), scenes, args.action, alone, log)
                 table[label] = summary_row(rows, "best")
     meta = {"action": args.action, "scenes": args.scenes, **asdict(settings),
             "data": str(args.data) if args.data else "library",

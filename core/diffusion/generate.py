@@ -90,6 +90,7 @@ class SamplingDefaults:
     cfg: float = 1.0
     start_distance: float = DEFAULT_START_DISTANCE_M   # default start, metres in front of the object
     guidance_iterations: int = 3   # gradient steps on x0 per sampler step
+    anchor_weight: float = 0.0     # nearest-anchor field's energy added to the learned field's (core.guidance)
 
 
 MEDOID_SAMPLE = 2000  # first poses compared pairwise for the default start pose
@@ -141,6 +142,14 @@ class InteractionModels:
     field: nn.Module
     start_pose: StartPose
     defaults: SamplingDefaults
+    anchor_field: nn.Module | None = None   # the nearest-anchor field, when defaults.anchor_weight > 0
+
+    def guidance(self, config, anchor_weight: float | None = None):
+        """The guidance object these weights ask for (``core.guidance.interaction_guidance``)."""
+        from core.guidance import interaction_guidance
+
+        weight = self.defaults.anchor_weight if anchor_weight is None else anchor_weight
+        return interaction_guidance(self.field, config, self.anchor_field, weight)
 
 
 @functools.lru_cache(maxsize=4)
@@ -160,7 +169,8 @@ def load_models(action: str, weights_dir: str | None = None, field_name: str = "
     defaults = SamplingDefaults()
     if (folder / "defaults.json").exists():
         defaults = SamplingDefaults(**json.loads((folder / "defaults.json").read_text()))
-    return InteractionModels(denoiser, field, start, defaults)
+    anchor_field = load_field(folder, "field_nearest_anchor") if defaults.anchor_weight > 0 else None
+    return InteractionModels(denoiser, field, start, defaults, anchor_field)
 
 
 @dataclass(frozen=True)
@@ -274,7 +284,7 @@ def generate_interaction_steps(
     request: GenerationRequest, models: InteractionModels | None = None
 ) -> Generator[SamplerStep, None, GenerationResult]:
     """The stepping form: yields after every sampler step, returns the result."""
-    from core.guidance import FieldGuidance, GuidanceConfig
+    from core.guidance import GuidanceConfig
 
     models = models or load_models(request.action, request.weights_dir)
     scene = prepare_scene(request, models)
@@ -284,8 +294,7 @@ def generate_interaction_steps(
     else:
         plan = SamplingPlan.ddim(steps=request.steps or d.steps)
     alpha = d.guidance if request.guidance is None else request.guidance
-    guidance = FieldGuidance(models.field, GuidanceConfig(alpha=alpha, gradient=request.gradient,
-                                                          iterations=d.guidance_iterations))
+    guidance = models.guidance(GuidanceConfig(alpha=alpha, gradient=request.gradient, iterations=d.guidance_iterations))
     generator = torch.Generator().manual_seed(request.seed)
     result = yield from sample_guided_steps(
         models.denoiser, scene.conditions, plan, guidance, d.cfg if request.cfg is None else request.cfg,

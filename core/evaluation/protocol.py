@@ -32,6 +32,7 @@ class EvalSettings:
     ancestral: bool = False      # the paper's 1000-step ancestral sampling
     scenes_per_batch: int = 10   # sampled together (memory)
     penetration_method: str = "pseudonormal"
+    anchor_weight: float = 0.0   # nearest-anchor field's energy added to the field's (needs anchor_field)
 
 
 @dataclass(frozen=True)
@@ -71,16 +72,17 @@ def _metrics(states: torch.Tensor, scene: TestScene, action: str, settings: Eval
 
 
 def evaluate_scenes(denoiser, field, scenes: list[TestScene], action: str, settings: EvalSettings,
-                    log=None) -> list[SceneResult]:
+                    log=None, anchor_field=None) -> list[SceneResult]:
     """Sample every scene (``settings.samples`` candidates) and score the kept ones."""
     from core.diffusion.conditions import Conditions
     from core.diffusion.sampler import sample_guided
     from core.diffusion.schedule import SamplingPlan
-    from core.guidance import FieldGuidance, GuidanceConfig
+    from core.guidance import GuidanceConfig, interaction_guidance
 
     plan = SamplingPlan.ancestral() if settings.ancestral else SamplingPlan.ddim(steps=settings.steps)
-    guidance = FieldGuidance(field, GuidanceConfig(alpha=settings.alpha, gradient=settings.gradient,
-                                                     iterations=settings.iterations))
+    guidance = interaction_guidance(field, GuidanceConfig(alpha=settings.alpha, gradient=settings.gradient,
+                                                          iterations=settings.iterations),
+                                    anchor_field, settings.anchor_weight)
     n = settings.samples
     out = []
     for b, start in enumerate(range(0, len(scenes), settings.scenes_per_batch)):

@@ -81,3 +81,42 @@ class FieldGuidance:
         pose = simplified_last_pose(states, conditions.offsets.to(states.dtype), self.fps)
         pose = to_object_frame(pose, conditions.object_pose.to(states.dtype))
         return self.field.energy(pose, conditions.object_points, object_token=prepared)
+
+
+class SumGuidance:
+    """G = sum_i w_i G_i over several guidances (e.g. the learned field plus the
+    nearest-anchor field): one objective to descend and to rank the candidates by.
+    The step rule and strength are this object's ``config``; the parts' configs are
+    not used."""
+
+    def __init__(self, parts, weights=None, config: GuidanceConfig = GuidanceConfig()):
+        self.parts = tuple(parts)
+        self.weights = tuple(1.0 for _ in self.parts) if weights is None else tuple(float(w) for w in weights)
+        if len(self.weights) != len(self.parts) or not self.parts:
+            raise ValueError("SumGuidance needs one weight per part and at least one part")
+        self.config = config
+
+    def prepare(self, conditions: Conditions) -> tuple:
+        return tuple(p.prepare(conditions) for p in self.parts)
+
+    def objective(self, states: torch.Tensor, conditions: Conditions, prepared: tuple) -> torch.Tensor:
+        return sum(w * p.objective(states, conditions, prep)
+                   for w, p, prep in zip(self.weights, self.parts, prepared))
+
+
+def interaction_guidance(field, config: GuidanceConfig, anchor_field=None, anchor_weight: float = 0.0,
+                         fps: float = 30.0):
+    """The guidance a weights folder asks for: its learned field's energy, plus
+    ``anchor_weight`` times the nearest-anchor field's when that weight is > 0 (the
+    default weights' choice: on seats it has not seen, the learned field's zero sits a
+    few cm off the seat and its energy alone ranks the candidates no better than
+    chance; the distance to the nearest real anchor pose corrects both, see the model
+    cards)."""
+    if anchor_weight < 0:
+        raise ValueError(f"the anchor weight must be >= 0, got {anchor_weight}")
+    learned = FieldGuidance(field, config, fps)
+    if anchor_weight == 0 or anchor_field is None:
+        if anchor_weight > 0:
+            raise ValueError("an anchor weight > 0 needs the nearest-anchor field")
+        return learned
+    return SumGuidance([learned, FieldGuidance(anchor_field, config, fps)], [1.0, anchor_weight], config)
