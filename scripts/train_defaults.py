@@ -41,8 +41,9 @@ def main(argv=None) -> int:
     p.add_argument("--field-steps", type=int, default=4000)
     p.add_argument("--distance-steps", type=int, default=None, help="the single-distance ablation (default: --field-steps)")
     p.add_argument("--field-lr", type=float, default=5e-4)
-    p.add_argument("--no-local", action="store_true",
-                   help="learned fields without the nearest-object-point vectors (the paper's inputs only)")
+    p.add_argument("--local", action="store_true",
+                   help="learned fields also see each pose point's vector to its nearest object point "
+                        "(an experiment; the shipped fields do not)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     p.add_argument("--scenes", type=int, default=100)
@@ -61,7 +62,7 @@ def main(argv=None) -> int:
         steps = args.distance_steps if kind == "distance" and args.distance_steps else args.field_steps
         subprocess.run(py + ["train", "field", *common, "--out", str(run), "--denoiser", str(run), "--kind", kind,
                              "--steps", str(steps), "--batch", "64", "--lr", str(args.field_lr),
-                             *([] if args.no_local or kind == "nearest_anchor" else ["--local"])],
+                             *(["--local"] if args.local and kind != "nearest_anchor" else [])],
                        check=True, cwd=REPO)
     if not args.skip_eval:
         with open(run / "eval.json", "w") as out:

@@ -8,9 +8,9 @@ that is zero for a valid interaction pose; guidance descends its gradient.
   is a valid interaction pose; energy = ||dX||^2 (sum over the 69 numbers). A small
   transformer: one token per pose point (its position plus a learned point embedding)
   and one object token (a PointNet over the points), so one field serves many objects.
-  With ``local=True`` (our addition, the default weights' choice) each pose point's
-  token also gets the vector to its nearest object point: on held-out seats the
-  object token alone left the field's zero a few cm off the seat (see the model cards).
+  With ``local=True`` (our addition, an experiment; the shipped fields are without it)
+  each pose point's token also gets the vector to its nearest object point: on held-out
+  seats the object token alone leaves the field's zero a few cm off the seat.
 * ``DistanceField`` (ablation): the same network predicting one number, the distance
   ||Y - X|| to a valid pose; energy = distance^2.
 * ``NearestAnchorField`` (ablation, non-parametric): the offset to the nearest training

@@ -107,11 +107,11 @@ class SumGuidance:
 def interaction_guidance(field, config: GuidanceConfig, anchor_field=None, anchor_weight: float = 0.0,
                          fps: float = 30.0):
     """The guidance a weights folder asks for: its learned field's energy, plus
-    ``anchor_weight`` times the nearest-anchor field's when that weight is > 0 (the
-    default weights' choice: on seats it has not seen, the learned field's zero sits a
-    few cm off the seat and its energy alone ranks the candidates no better than
-    chance; the distance to the nearest real anchor pose corrects both, see the model
-    cards)."""
+    ``anchor_weight`` times the nearest-anchor field's when that weight is > 0 (an
+    experiment, off in the shipped defaults: on seats it has not seen, the learned
+    field's zero sits a few cm off the seat and its energy alone ranks the candidates
+    no better than the first one; the distance to the nearest real anchor pose was
+    meant to correct that -- on 100 held-out sit scenes it did not, see the model card)."""
     if anchor_weight < 0:
         raise ValueError(f"the anchor weight must be >= 0, got {anchor_weight}")
     learned = FieldGuidance(field, config, fps)
