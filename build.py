@@ -39,6 +39,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent
 VENDOR_NAME = "_nifty_core"
 CORE_EXCLUDE = ("cli.py", "__main__.py", "commands", "__pycache__")
+# weights the add-on never loads (the time-reversed motion model only makes training data)
+WEIGHTS_EXCLUDE = ("humor",)
 ADDON_EXCLUDE = ("__pycache__",)
 
 # Blender platform -> pip --platform tags (newest first) for the wheels we bundle.
@@ -119,7 +121,15 @@ def stage(out: Path) -> Path:
         shutil.rmtree(out)
     shutil.copytree(REPO / "nifty_blender", out, ignore=shutil.ignore_patterns(*ADDON_EXCLUDE))
     vendored = out / VENDOR_NAME
-    shutil.copytree(REPO / "core", vendored, ignore=shutil.ignore_patterns(*CORE_EXCLUDE))
+    core_ignore = shutil.ignore_patterns(*CORE_EXCLUDE)
+
+    def ignore(folder: str, names: list[str]) -> set[str]:
+        left_out = set(core_ignore(folder, names))
+        if Path(folder) == REPO / "core" / "weights":
+            left_out |= set(WEIGHTS_EXCLUDE) & set(names)
+        return left_out
+
+    shutil.copytree(REPO / "core", vendored, ignore=ignore)
     for path in vendored.rglob("*.py"):
         depth = len(path.relative_to(vendored).parts) - 1
         path.write_text(rewrite_core_imports(path.read_text(encoding="utf-8"), depth), encoding="utf-8")

@@ -21,7 +21,7 @@ class HumorConfig:
 
 @dataclass(frozen=True)
 class HumorTrainConfig:
-    steps: int = 20000         # ~2 h on a 2-core CPU at batch 64 x 10 steps (training.py docstring)
+    steps: int = 12000         # the shipped default: 88 min on the 2-core CPU, cores shared (training.py docstring)
     batch_size: int = 64       # windows per step (global batch)
     seq_len: int = 10          # predicted steps per window (HuMoR: 10)
     lr: float = 1e-4

@@ -21,9 +21,9 @@ weights as buffers), ``train_humor.json`` (both configs, final losses) and
 
 Sizing (measured on the 2-core machine with one thread while two other training jobs
 held the cores): the default model (hidden 512, latent 48, 3 hidden layers per net,
-2.56 M parameters) at batch 64 x 10 steps took 0.30-0.34 s a step (1600 steps in 473 s), so the
-default 20,000 steps take about 1.7-1.9 h (estimate = steps x measured step time; a second thread on an
-idle machine can only make it faster). A step is many small ops (two 22-joint FK
+2.56 M parameters) at batch 64 x 10 steps took 0.30-0.34 s a step (1600 steps in 473 s); the
+default 12,000 steps (the shipped ``core/weights/humor``) took 5,265 s = 88 min with the cores shared
+with field training and evaluation (a second thread on an idle machine can only make it faster). A step is many small ops (two 22-joint FK
 passes per rollout step, each a Python loop over the joints), so on a GPU (--device
 cuda) the step time should barely grow with the batch: use --batch 1024 or more with the same
 number of steps (16x the windows per step) and --lr 3e-4; not measured on a GPU yet.
