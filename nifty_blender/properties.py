@@ -89,7 +89,8 @@ class NiftySceneSettings(bpy.types.PropertyGroup):
                       description="Same seed, same motion")
     steps: IntProperty(name="Steps", default=10, min=1, max=1000, soft_max=100, update=_sampling_changed,
                        description="Sampler steps: more is better quality, fewer is faster")
-    guidance: FloatProperty(name="Guidance", default=1.0, min=0.0, soft_max=5.0, update=_sampling_changed,
+    # 1.5 = the shipped models' defaults.json, the setting their model cards measured
+    guidance: FloatProperty(name="Guidance", default=1.5, min=0.0, soft_max=5.0, update=_sampling_changed,
                             description="How strongly the interaction field pulls the last pose onto the object (0: off)")
     cfg: FloatProperty(name="CFG", default=1.0, min=0.0, soft_max=5.0, update=_sampling_changed,
                        description="Classifier-free guidance scale: how much the object conditions the motion")

@@ -53,7 +53,7 @@ def test_main_panel_records_the_real_labels_and_values():
     assert _prop(main, "candidates").value == "10"
     assert _prop(main, "duration").value == "5 s"
     guidance = _prop(main, "guidance")
-    assert guidance.value == "1.00" and guidance.fraction == pytest.approx(1.0 / 5.0)
+    assert guidance.value == "1.50" and guidance.fraction == pytest.approx(1.5 / 5.0)
     assert _prop(main, "object_front").value == "Auto"
     assert _prop(main, "clean_up_feet").checked and not _prop(main, "push_to_nla").checked
     assert _prop(main, "target").value == "" and _prop(main, "target").split
