@@ -95,7 +95,9 @@ def _run(args: argparse.Namespace) -> int:
     scenes = make_scenes(args.action, args.scenes, args.seed, args.data, models)
     log = None if args.json else (lambda m: print(m, file=sys.stderr))
     table = {}
-    anchor_field = load_field(folder, "field_nearest_anchor") if settings.anchor_weight > 0 else None
+    anchor_field = None
+    if settings.anchor_weight > 0:  # loaded with the models when their defaults ask for it
+        anchor_field = models.anchor_field or load_field(folder, "field_nearest_anchor")
     guided = evaluate_scenes(models.denoiser, models.field, scenes, args.action, settings, log, anchor_field)
     table["NIFTY (guided, best of N)"] = summary_row(guided, "best")
     table["guided, first candidate"] = summary_row(guided, "first")

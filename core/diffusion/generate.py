@@ -144,12 +144,11 @@ class InteractionModels:
     defaults: SamplingDefaults
     anchor_field: nn.Module | None = None   # the nearest-anchor field, when defaults.anchor_weight > 0
 
-    def guidance(self, config, anchor_weight: float | None = None):
+    def guidance(self, config):
         """The guidance object these weights ask for (``core.guidance.interaction_guidance``)."""
         from core.guidance import interaction_guidance
 
-        weight = self.defaults.anchor_weight if anchor_weight is None else anchor_weight
-        return interaction_guidance(self.field, config, self.anchor_field, weight)
+        return interaction_guidance(self.field, config, self.anchor_field, self.defaults.anchor_weight)
 
 
 @functools.lru_cache(maxsize=4)

@@ -122,9 +122,9 @@ def nearest_surface_vector(pose: torch.Tensor, object_points: torch.Tensor) -> t
     it is local (the pelvis a hand's width over the seat, the hands at the box's sides);
     with this vector the field reads that directly and the same rule holds for seats it
     has not seen. Differentiable in the pose (the nearest point is held fixed)."""
-    d = torch.cdist(pose, object_points.to(pose.dtype))                      # (B, N, P)
-    idx = d.argmin(dim=-1)                                                   # (B, N)
-    nearest = torch.gather(object_points.to(pose.dtype), 1, idx[..., None].expand(-1, -1, 3))
+    points = object_points.to(pose.dtype)
+    idx = torch.cdist(pose, points).argmin(dim=-1)                          # (B, N) of P
+    nearest = torch.gather(points, 1, idx[..., None].expand(-1, -1, 3))
     return nearest - pose
 
 

@@ -115,8 +115,8 @@ def interaction_guidance(field, config: GuidanceConfig, anchor_field=None, ancho
     if anchor_weight < 0:
         raise ValueError(f"the anchor weight must be >= 0, got {anchor_weight}")
     learned = FieldGuidance(field, config, fps)
-    if anchor_weight == 0 or anchor_field is None:
-        if anchor_weight > 0:
-            raise ValueError("an anchor weight > 0 needs the nearest-anchor field")
+    if anchor_weight == 0:
         return learned
+    if anchor_field is None:
+        raise ValueError("an anchor weight > 0 needs the nearest-anchor field")
     return SumGuidance([learned, FieldGuidance(anchor_field, config, fps)], [1.0, anchor_weight], config)

@@ -144,6 +144,7 @@ def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int =
 def _surface_figures(jobs: list[tuple[Path, int]], count: int, rng: np.random.Generator) -> dict:
     """Approach penetration and last-frame D2O on the body surface (``core.metrics``) of
     a seeded sub-sample of the (shard, row) ``jobs``."""
+    from core.data.mapped import map_npz_member
     from core.evaluation.protocol import motion_in_object_frame
     from core.metrics.evaluate import compute_metrics
     from core.metrics.object_geometry import object_geometry
@@ -151,16 +152,18 @@ def _surface_figures(jobs: list[tuple[Path, int]], count: int, rng: np.random.Ge
     if not jobs or count <= 0:
         return {"sampled": 0}
     picks = sorted(rng.choice(len(jobs), min(count, len(jobs)), replace=False).tolist())
-    pen, d2o, shards, geometry = [], [], {}, {}
+    pen, d2o, shards = [], [], {}
     for k in picks:
         path, row = jobs[k]
-        if path not in shards:
-            shards[path] = InteractionShard.load(path)
+        if path not in shards:  # the shard's motions memory-mapped, not read again whole
+            with np.load(path, allow_pickle=False) as d:
+                small = {key: d[key] for key in ("object_pose", "offsets", "action", "fps")}
             spec = ObjectSpec.from_json(json.loads(path.with_suffix(".json").read_text())["object"])
-            geometry[path] = object_geometry(*spec.mesh())
-        sh = shards[path]
-        motion = motion_in_object_frame(torch.from_numpy(sh.states[row]), sh.object_pose[row], sh.offsets[row], sh.fps)
-        m = compute_metrics(motion, action=sh.action, obj=geometry[path], penetration_method="pseudonormal")
+            shards[path] = (map_npz_member(path, "states"), small, object_geometry(*spec.mesh()))
+        states, small, geometry = shards[path]
+        motion = motion_in_object_frame(torch.from_numpy(np.array(states[row])), small["object_pose"][row],
+                                        small["offsets"][row], float(small["fps"]))
+        m = compute_metrics(motion, action=str(small["action"]), obj=geometry, penetration_method="pseudonormal")
         pen.append(m.penetration_m)
         d2o.append(m.d2o_m)
     pen, d2o = np.array(pen), np.array(d2o)
