@@ -512,16 +512,19 @@ class Layouter:
                     mine -= {"bl", "br"}
             else:
                 mine = set(ALL)
-            if isinstance(c, Widget):
-                h = self.widget(c, x, y, w, chain, frozenset(mine))
-            else:
-                if c.kind == "box":
-                    self._box_marks.append(len(self.p.shapes))
-                h = self.place(c, x, y, w, chain, frozenset(mine))
+            h = self._child(c, x, y, w, chain, frozenset(mine))
             # Joined fields share their 1 px outline (as Blender draws aligned buttons).
             joined = node.align and i + 1 < len(kids) and self._is_field(c) and self._is_field(kids[i + 1])
             y += h + (space if i + 1 < len(kids) else 0.0) - (1.0 if joined else 0.0)
         return y - y0
+
+    def _child(self, c, x, y, w, chain, corners) -> float:
+        """Place one child of a column or row (a widget or a nested layout); its height."""
+        if isinstance(c, Widget):
+            return self.widget(c, x, y, w, chain, corners)
+        if c.kind == "box":
+            self._box_marks.append(len(self.p.shapes))
+        return self.place(c, x, y, w, chain, corners)
 
     def _row(self, node, x, y, w, chain, corners):
         kids = node.children
@@ -548,12 +551,7 @@ class Layouter:
                     mine -= {"tl", "bl"}
                 if i + 1 < len(kids):
                     mine -= {"tr", "br"}
-            if isinstance(c, Widget):
-                ch = self.widget(c, cx, y, cw, chain, frozenset(mine))
-            else:
-                if c.kind == "box":
-                    self._box_marks.append(len(self.p.shapes))
-                ch = self.place(c, cx, y, cw, chain, frozenset(mine))
+            ch = self._child(c, cx, y, cw, chain, frozenset(mine))
             h = max(h, ch)
             cx += cw + space
             if node.align and i + 1 < len(kids):  # joined: share the outline
