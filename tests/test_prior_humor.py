@@ -215,6 +215,6 @@ def test_rollout_evaluation_is_seeded_and_keeps_bones(trained):
     again = evaluate_rollouts(trained[0], dataset, rows, goal_distance=3.0)
     s = first["summary"]
     assert s["rollouts"] == 2 and s["goal_m"] == 3.0
-    assert [r.get("skate") for r in first["rollouts"]] == [r.get("skate") for r in again["rollouts"]]
-    if s["bone_drift_max_m"] is not None:         # FK of predicted rotations: lengths cannot drift
-        assert s["bone_drift_max_m"] < 1e-4
+    assert first["rollouts"] == again["rollouts"]   # seeded: the same numbers, every field
+    assert all("travel_m" in r for r in first["rollouts"])  # finite rollouts
+    assert s["bone_drift_max_m"] < 1e-4               # FK of predicted rotations: lengths cannot drift

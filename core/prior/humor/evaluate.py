@@ -13,7 +13,9 @@ Per rollout: diverged (non-finite, the pelvis below 0.15 m or above 1.3 m, the l
 joint below -0.15 m or above 0.3 m), stood up (the earliest pelvis above 0.8 m), pelvis
 floor travel, foot skating (``core.metrics.foot_skate``, cm per frame) and the largest
 bone-length drift. The summary sets them beside the real CMU motion's skating over the
-150 frames before each anchor.
+150 frames before each anchor; travel and skating are over the rollouts that did not
+diverge, the bone drift over every finite one (diverged by height or not, FK keeps the
+bones).
 """
 
 from __future__ import annotations
@@ -92,7 +94,8 @@ def evaluate_rollouts(vae, dataset, rows, goal_distance: float | None = None) ->
         "travel_m_mean": float(np.mean([r["travel_m"] for r in kept])) if kept else None,
         "skate_cm_per_frame": float(np.mean([r["skate"] for r in kept])) if kept else None,
         "real_skate_before_anchor": float(np.mean(real_skate)) if real_skate else None,
-        "bone_drift_max_m": float(max(r["bone_drift_m"] for r in kept)) if kept else None,
+        "bone_drift_max_m": float(max(finite)) if (finite := [r["bone_drift_m"] for r in results if "bone_drift_m" in r])
+        else None,
         "seconds_per_rollout": seconds / max(1, len(results))}, "rollouts": results}
 
 
