@@ -41,6 +41,18 @@ def test_random_rigid_is_rigid():
     assert not torch.allclose(out, pose)
 
 
+def test_near_moves_are_small_rigid_and_never_none():
+    pose = torch.randn(64, 23, 3)
+    config = FieldTrainConfig(untransformed_share=1.0)     # the near moves ignore it
+    out = random_rigid(pose, config, torch.Generator().manual_seed(0), near=True)
+    torch.testing.assert_close(torch.cdist(out, out), torch.cdist(pose, pose), atol=1e-4, rtol=0)
+    root = out[:, -1] - pose[:, -1]
+    assert (root[:, :2].abs() <= config.near_shift + 1e-6).all() and (root[:, 2].abs() <= config.near_lift + 1e-6).all()
+    assert (root.norm(dim=-1) > 0).all()
+    spread = (out - out[:, -1:]) - (pose - pose[:, -1:])      # the turn about the root
+    assert float(spread.norm(dim=-1).amax()) <= 2 * math.sin(config.near_turn / 2) * float((pose - pose[:, -1:]).norm(dim=-1).amax()) + 1e-4
+
+
 def test_fields_shapes_and_energy():
     pose, pts = torch.randn(4, 23, 3), torch.randn(4, 50, 3)
     off = InteractionField(FieldConfig(d_model=32, layers=1))

@@ -250,3 +250,21 @@ def test_metrics_command_prints_json(tmp_path, body, capsys):
     assert report["motions"][0]["contact_iou"] is None  # neither pose touches the box
     assert report["summary"]["pct_d2o_within_2cm"] == 0.0
     assert main(["metrics", "--motion", str(tmp_path / "a.npz"), "--mesh", str(tmp_path / "missing.obj"), "--action", "sit"]) == 1
+
+
+def test_a_flipped_pseudonormal_sign_is_capped_by_the_capsule_bound():
+    """A recorded pose (a synthetic sit approach) where the pseudonormal sign flips: it
+    reported an object point 17 cm inside the body, which winding numbers put outside and
+    the grown capsules allow at most ~3 cm."""
+    from pathlib import Path
+
+    from core.anchors.objects import ObjectSpec
+
+    case = json.loads((Path(__file__).parent / "data" / "pseudonormal_flip.json").read_text())
+    motion = Motion(np.array(case["rotations_wxyz"]), np.array(case["root_translation"]),
+                    Skeleton(np.array(case["offsets"])), 30.0)
+    obj = object_geometry(*ObjectSpec.from_json(case["object"]).mesh())
+    exact = compute_metrics(motion, action="sit", obj=obj, approach=1).penetration_m
+    fast = compute_metrics(motion, action="sit", obj=obj, approach=1, penetration_method="pseudonormal").penetration_m
+    assert exact == 0.0
+    assert fast <= 0.02

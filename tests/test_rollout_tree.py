@@ -20,9 +20,10 @@ from core.rollout.dataset import DatasetConfig, merge, object_sdf, run_units
 from core.rollout.prune import REASONS, PruneConfig
 from core.rollout.sdf import GridSDF
 from core.rollout.tree import RolloutConfig, grow_tree
-from core.skeleton import Skeleton
+from core.skeleton import JOINT_INDEX, Skeleton
 
-SMALL = RolloutConfig(branches=(3, 2, 1, 1, 1), max_tries=4)
+# the stand-in model glides the whole pose, feet and all: it skates by construction
+SMALL = RolloutConfig(branches=(3, 2, 1, 1, 1), max_tries=4, prune=PruneConfig(max_foot_skate=float("inf")))
 
 
 class GlideBack:
@@ -97,7 +98,7 @@ def test_no_surviving_path_goes_through_an_object_in_the_way():
         q[..., 1] += 2.3
         return np.minimum(a.object.box_signed_distance(p), wall.box_signed_distance(q))
     sdf = GridSDF.from_function(sdf_np, np.array([-2, -3, 0.0]), np.array([2, 1, 2.0]), margin=0.3, spacing=0.03)
-    cfg = RolloutConfig(branches=(6, 2, 1, 1, 1), max_tries=6)
+    cfg = RolloutConfig(branches=(6, 2, 1, 1, 1), max_tries=6, prune=SMALL.prune)
     r = _grow(GlideBack(jitter=1.6), a, cfg, sdf=sdf)
     assert r.pruned["collision"] > 0 and len(r.root) > 0
     pts, radii = sphere_points(r.joints[:, :-30])
@@ -168,7 +169,7 @@ def test_anchor_file_round_trip(tmp_path):
 
 
 def test_prune_reason_names_are_stable():
-    assert REASONS == ("floor", "floating", "collision", "unnatural", "unlikely", "stationary")
+    assert REASONS == ("floor", "floating", "collision", "unnatural", "unlikely", "stationary", "skating")
 
 
 def _landing_node(anchor, away: float):
@@ -200,3 +201,67 @@ def test_the_landing_node_is_forgiven_what_the_anchor_itself_sinks_in():
     assert check(allowance) == -1
     rot, node, nxt = _landing_node(a, -0.004)  # comes from inside the box: deeper than the anchor
     assert check(allowance) == collision
+
+
+def test_the_allowance_is_only_forgiven_where_the_anchor_sinks():
+    """The same sink 8 cm to the side of the anchor (the body on its way past the seat)
+    is a collision."""
+    from core.rollout.body import capsule_points
+    from core.rollout.prune import prune_check
+
+    a = standing_anchor(y=-0.12)
+    sdf = object_sdf(a)
+    joints = torch.from_numpy(a.joints()).float()
+    cp, cr = capsule_points(joints, a.offsets)
+    allowance = (cr - sdf(cp)).clamp_min(0.0)
+    cost = torch.zeros(1)
+    rot, node, nxt = _landing_node(a, 0.001)
+    side = node + torch.tensor([0.08, 0.0, 0.0])
+    check = lambda n, points: int(prune_check(rot, n, nxt, cost, sdf, a.offsets, landing=True, exclude_hands=False,
+                                              landing_allowance=allowance, landing_points=points)[0])
+    assert check(node, cp) == -1
+    assert check(side, None) == -1
+    assert check(side, cp) == REASONS.index("collision")
+
+
+def test_the_capsule_body_is_checked_away_from_the_anchor():
+    """An obstacle between the joint spheres but inside a capsule (a seat edge inside a
+    thigh) cuts a node that is not the landing one."""
+    from core.rollout.body import capsule_points
+    from core.rollout.prune import prune_check
+
+    a = standing_anchor()
+    joints = torch.from_numpy(a.joints()).float()
+    cp, cr = capsule_points(joints, a.offsets)
+    sp, sr = sphere_points(joints)
+    directions = torch.tensor([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]])
+    candidates = cp[:, None] + directions[None] * (cr[:, None, None] - 0.03)        # 3 cm inside each capsule
+    clear = ((candidates[:, :, None] - sp[None, None]).norm(dim=-1) - sr).amin(-1)  # outside every sphere by
+    i, d = divmod(int(clear.argmax()), len(directions))
+    assert float(clear[i, d]) > 0.01
+    obstacle, radius = candidates[i, d], 0.005
+    sdf = lambda p: (p - obstacle.to(p.dtype)).norm(dim=-1) - radius
+    node = joints.expand(1, NODE_FRAMES, 22, 3).clone()
+    rot = torch.eye(3).expand(1, NODE_FRAMES, 22, 3, 3)
+    check = lambda config: int(prune_check(rot, node, joints[None], torch.zeros(1), sdf, a.offsets, landing=False,
+                                           exclude_hands=False, config=config)[0])
+    assert check(PruneConfig()) == REASONS.index("collision")
+    assert check(PruneConfig(approach_tolerance=float("inf"))) == REASONS.index("stationary")
+
+
+def test_a_sliding_foot_is_cut_and_node_skating_is_the_metric():
+    from core.metrics.foot_skate import foot_skating
+    from core.rollout.prune import node_foot_skate, prune_check
+
+    a = standing_anchor(y=-0.8)
+    sdf = object_sdf(a)
+    rot, node, nxt = _landing_node(a, 0.01)             # glides 1 cm a frame, feet on the floor
+    whole = torch.cat([node, nxt[:, None]], 1)
+    toes = whole[:, :, [JOINT_INDEX["left_foot"], JOINT_INDEX["right_foot"]]]
+    skate = node_foot_skate(toes)
+    assert float(skate[0, 1]) == pytest.approx(foot_skating(whole[0].double().numpy()), rel=1e-5)
+    assert float(skate.max()) > 0.5
+    check = lambda config: int(prune_check(rot, node, nxt, torch.zeros(1), sdf, a.offsets, landing=False,
+                                           exclude_hands=False, config=config)[0])
+    assert check(PruneConfig()) == REASONS.index("skating")
+    assert check(PruneConfig(max_foot_skate=float("inf"))) == -1

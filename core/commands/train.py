@@ -50,6 +50,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
                    help="field: training motions the bank is built from (0 = all; default 4000)")
     p.add_argument("--scale-jitter", type=float, default=None,
                    help="field: scale the pose and the object together by 1 +- this (default 0)")
+    p.add_argument("--near-share", type=float, default=None,
+                   help="field: share of each batch that is a valid pose moved a little (default 0)")
     p.add_argument("--local", action="store_true",
                    help="field: each pose point also sees the vector to its nearest object point")
     p.add_argument("--name", default=None, help="weights name (default: denoiser / field / field_<kind>)")
@@ -113,7 +115,8 @@ def _run(args: argparse.Namespace) -> int:
         train=TrainConfig(steps=args.steps, batch_size=args.batch, lr=args.lr or 5e-5, one_cycle=True, seed=args.seed,
                           checkpoint_every=args.checkpoint_every, threads=args.threads, weight_decay=0.0,
                           device=args.device),
-        **{name: value for name, value in (("bank_motions", args.bank_motions), ("max_scale", args.scale_jitter))
+        **{name: value for name, value in (("bank_motions", args.bank_motions), ("max_scale", args.scale_jitter),
+                                           ("near_share", args.near_share))
            if value is not None},
     )
     field = train_field(shard, denoiser, None if args.kind == "nearest_anchor" else FieldConfig(kind=args.kind, local=args.local),

@@ -40,6 +40,14 @@ class FieldTrainConfig:
     max_lift: float = 0.1            # metres up or down
     untransformed_share: float = 0.25
     max_scale: float = 0.0           # the pose, its target and the object scaled together by 1 +- this
+    # A share of each batch whose invalid pose is the valid pose itself moved a little
+    # (turn, shift, lift below): guidance ends next to a valid pose, and the best of N is
+    # chosen by the field there, so it must be precise within centimetres of it; the
+    # denoised bank rarely lands that close (most noise levels are high).
+    near_share: float = 0.0
+    near_turn: float = math.radians(15)
+    near_shift: float = 0.1
+    near_lift: float = 0.06
 
 
 @dataclass(frozen=True)
@@ -112,14 +120,17 @@ def build_bank(shard: InteractionShard, denoiser: Denoiser, levels: int, seed: i
     return FieldBank(torch.cat(invalid), valid, rows)
 
 
-def random_rigid(pose: torch.Tensor, config: FieldTrainConfig, g: torch.Generator) -> torch.Tensor:
+def random_rigid(pose: torch.Tensor, config: FieldTrainConfig, g: torch.Generator, near: bool = False) -> torch.Tensor:
     """(B, 23, 3) -> (B, 23, 3): turned about the vertical through the root (point 22),
-    shifted; a share of the batch is left as it is."""
+    shifted; a share of the batch is left as it is. ``near``: the small ranges
+    (``near_turn`` ...), every pose moved."""
     b = pose.shape[0]
-    angle = (torch.rand(b, generator=g) * 2 - 1) * config.max_turn
-    shift = torch.cat([(torch.rand(b, 2, generator=g) * 2 - 1) * config.max_shift,
-                       (torch.rand(b, 1, generator=g) * 2 - 1) * config.max_lift], dim=1)
-    keep = torch.rand(b, generator=g) < config.untransformed_share
+    turn, across, lift, keep_share = ((config.near_turn, config.near_shift, config.near_lift, 0.0) if near else
+                                      (config.max_turn, config.max_shift, config.max_lift, config.untransformed_share))
+    angle = (torch.rand(b, generator=g) * 2 - 1) * turn
+    shift = torch.cat([(torch.rand(b, 2, generator=g) * 2 - 1) * across,
+                       (torch.rand(b, 1, generator=g) * 2 - 1) * lift], dim=1)
+    keep = torch.rand(b, generator=g) < keep_share
     angle, shift = torch.where(keep, 0.0, angle), torch.where(keep[:, None], 0.0, shift)
     c, s = angle.cos(), angle.sin()
     rot = torch.zeros(b, 3, 3)
@@ -158,6 +169,9 @@ def train_field(
         b = config.train.batch_size
         idx = torch.randint(0, m, (b,), generator=g)
         x = random_rigid(bank.invalid[idx], config, g)
+        if config.near_share > 0:
+            near = torch.rand(b, generator=g) < config.near_share
+            x = torch.where(near[:, None, None], random_rigid(bank.valid[idx], config, g, near=True), x)
         target = bank.valid[idx] - x
         points = table[object_of[bank.rows[idx]]]
         # a world scaled about the object's floor origin is still a valid interaction (a

@@ -22,7 +22,11 @@ The exact query (``method``):
 * ``"pseudonormal"``: ``core.body.pseudonormal_sdf``, closest point + pseudonormal
   sign, several times faster per frame, exact for a body that does not intersect
   itself; in folds it can call a point outside that is inside (about 2% of points near
-  a 90-degree sitting pose's groin and knees, none for standing poses: see the tests).
+  a 90-degree sitting pose's groin and knees, none for standing poses: see the tests),
+  and the other way round, a point inside that is outside: each depth is capped by the
+  point's depth inside the grown capsules (an upper bound, above), which keeps such a
+  flip from reporting 17 cm where the capsules allow 3 (seen on a synthetic sit
+  approach).
 """
 
 from __future__ import annotations
@@ -89,7 +93,10 @@ def penetration_depth(
             if not ask.any():
                 continue
             if sdf is not None:
-                depth = float(-sdf.signed_distance(verts, points[ask]).min())
+                # a pseudonormal sign flipped in a fold can call a point far outside
+                # "inside"; no point is deeper inside the body than inside the grown
+                # capsules that contain it, so the bound caps such errors
+                depth = float(np.minimum(-sdf.signed_distance(verts, points[ask]), bound[f, ask]).max())
             else:
                 depth = BodySurface(verts, body.faces).penetration_depth(points[ask])
             deepest = max(deepest, depth)

@@ -107,7 +107,7 @@ def grow_tree(anchor_rotations: torch.Tensor, anchor_root: torch.Tensor, offsets
             joints, _ = forward_kinematics(prop.rotations, prop.root, offsets_t)
             reason = prune_check(prop.rotations, joints, parent["joints"][rows, 0], prop.cost, sdf, offsets_np,
                                  landing=depth == 1, exclude_hands=exclude_hands, config=config.prune,
-                                 landing_allowance=allowance)
+                                 landing_allowance=allowance, landing_points=cp)
             for k, name in enumerate(REASONS):
                 pruned[name] += int((reason == k).sum())
             keep = []
