@@ -52,6 +52,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
                    help="field: scale the pose and the object together by 1 +- this (default 0)")
     p.add_argument("--near-share", type=float, default=None,
                    help="field: share of each batch that is a valid pose moved a little (default 0)")
+    p.add_argument("--markers", type=int, default=0,
+                   help="field: body-surface markers added to the pose points (default 0: the paper's joints)")
     p.add_argument("--local", action="store_true",
                    help="field: each pose point also sees the vector to its nearest object point")
     p.add_argument("--name", default=None, help="weights name (default: denoiser / field / field_<kind>)")
@@ -119,7 +121,7 @@ def _run(args: argparse.Namespace) -> int:
                                            ("near_share", args.near_share))
            if value is not None},
     )
-    field = train_field(shard, denoiser, None if args.kind == "nearest_anchor" else FieldConfig(kind=args.kind, local=args.local),
+    field = train_field(shard, denoiser, None if args.kind == "nearest_anchor" else FieldConfig(kind=args.kind, local=args.local, markers=args.markers),
                         config, args.out / name, dist_info=dist_info)
     if dist_info.is_main:
         component = "nearest_anchor_field" if args.kind == "nearest_anchor" else "field"

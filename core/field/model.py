@@ -46,6 +46,7 @@ class FieldConfig:
     points: int = 256             # object points the PointNet sees (the first ones: a uniform subset)
     local: bool = False           # also give each pose point the vector to its nearest object point
     local_points: int = 1024      # object points that nearest vector is found among
+    markers: int = 0              # body-surface markers after the 23 pose points (core.field.markers)
 
     def __post_init__(self):
         if self.kind not in ("offset", "distance"):
@@ -70,7 +71,7 @@ class InteractionField(nn.Module):
         d = config.d_model
         self.points = PointNet(d)
         self.pose_in = nn.Linear(6 if config.local else 3, d)
-        self.embedding = nn.Parameter(torch.randn(POSE_POINTS + 1, d) * 0.02)
+        self.embedding = nn.Parameter(torch.randn(POSE_POINTS + config.markers + 1, d) * 0.02)
         layer = nn.TransformerEncoderLayer(
             d, config.heads, config.ff_mult * d, config.dropout, activation="gelu", batch_first=True, norm_first=True
         )
@@ -84,7 +85,7 @@ class InteractionField(nn.Module):
 
     def predict(self, pose: torch.Tensor, object_points: torch.Tensor | None = None,
                 object_token: torch.Tensor | None = None) -> torch.Tensor:
-        """(B, 23, 3) -> offsets (B, 23, 3) or distances (B,)."""
+        """(B, 23 + markers, 3) -> offsets (B, 23 + markers, 3) or distances (B,)."""
         if object_token is None:
             object_token = self.encode_object(object_points)
         features = pose

@@ -12,21 +12,28 @@ from __future__ import annotations
 
 import torch
 
+from core.field.markers import default_markers
 from core.motion.pose_state import LAYOUT, root_path_from_pose_state
 from core.rotations import matrix_from_sixd
 from core.skeleton import NUM_JOINTS, forward_kinematics
 
 POSE_POINTS = NUM_JOINTS + 1
+ROOT_POINT = NUM_JOINTS           # index of the root translation among the pose points
 
 
-def simplified_last_pose(states: torch.Tensor, offsets: torch.Tensor, fps: float = 30.0) -> torch.Tensor:
-    """(B, F, 336) pose states (not normalised), (B, 22, 3) offsets -> (B, 23, 3) in the
-    person canonical frame: the last frame's joints (FK) and root translation."""
+def simplified_last_pose(states: torch.Tensor, offsets: torch.Tensor, fps: float = 30.0,
+                         markers: int = 0) -> torch.Tensor:
+    """(B, F, 336) pose states (not normalised), (B, 22, 3) offsets -> (B, 23 + markers, 3)
+    in the person canonical frame: the last frame's joints (FK), root translation, and
+    ``markers`` body-surface markers (``core.field.markers``; 0: the paper's pose)."""
     last = states[:, -1]
     rot = matrix_from_sixd(last[:, LAYOUT.rotations].reshape(-1, NUM_JOINTS, 6))
     root = root_path_from_pose_state(states, fps)[:, -1]
-    joints, _ = forward_kinematics(rot, root, offsets)
-    return torch.cat([joints, root[:, None]], dim=1)
+    joints, world = forward_kinematics(rot, root, offsets)
+    parts = [joints, root[:, None]]
+    if markers:
+        parts.append(default_markers(markers).positions(joints, world))
+    return torch.cat(parts, dim=1)
 
 
 def to_object_frame(points: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:

@@ -27,7 +27,7 @@ from core.diffusion.denoiser import Denoiser
 from core.diffusion.schedule import NoiseSchedule
 from core.diffusion.training import DistInfo, TrainConfig, init_distributed, run_training, training_device
 from core.field.model import FieldConfig, InteractionField, NearestAnchorField
-from core.field.pose import simplified_last_pose, to_object_frame
+from core.field.pose import POSE_POINTS, ROOT_POINT, simplified_last_pose, to_object_frame
 
 
 @dataclass(frozen=True)
@@ -59,8 +59,8 @@ class FieldBank:
     rows: torch.Tensor
 
 
-def valid_poses(shard: InteractionShard, rows=None, chunk: int = 512) -> torch.Tensor:
-    """(R, 23, 3) the simplified last pose of each motion in ``rows`` (default all) in
+def valid_poses(shard: InteractionShard, rows=None, chunk: int = 512, markers: int = 0) -> torch.Tensor:
+    """(R, 23 + markers, 3) the simplified last pose of each motion in ``rows`` (default all) in
     its object's canonical frame. Read ``chunk`` motions at a time (the root path is
     integrated over every frame, so whole motions are needed; a mapped dataset must not
     be read at once)."""
@@ -69,9 +69,9 @@ def valid_poses(shard: InteractionShard, rows=None, chunk: int = 512) -> torch.T
     for start in range(0, len(rows), chunk):
         r = rows[start:start + chunk]
         states = torch.from_numpy(np.asarray(shard.states[r])).double()
-        pose = simplified_last_pose(states, torch.from_numpy(shard.offsets[r]).double(), shard.fps)
+        pose = simplified_last_pose(states, torch.from_numpy(shard.offsets[r]).double(), shard.fps, markers)
         out.append(to_object_frame(pose, torch.from_numpy(shard.object_pose[r]).double()).float())
-    return torch.cat(out) if out else torch.zeros(0, 23, 3)
+    return torch.cat(out) if out else torch.zeros(0, POSE_POINTS + markers, 3)
 
 
 def distinct_poses(poses: torch.Tensor, tolerance: float = 1e-3) -> torch.Tensor:
@@ -96,15 +96,15 @@ def bank_rows(n: int, count: int, seed: int) -> np.ndarray:
 
 @torch.no_grad()
 def build_bank(shard: InteractionShard, denoiser: Denoiser, levels: int, seed: int, batch: int = 64,
-               motions: int = 0) -> FieldBank:
+               motions: int = 0, markers: int = 0) -> FieldBank:
     """Noise each motion (all, or a seeded sample of ``motions``) to ``levels`` random
-    steps, denoise once, keep the last poses."""
+    steps, denoise once, keep the last poses (with ``markers`` body-surface markers)."""
     g = torch.Generator().manual_seed(seed)
     k_total = denoiser.config.num_train_steps
     abar = NoiseSchedule(k_total).alphas_cumprod().float()
     chosen = torch.from_numpy(bank_rows(len(shard), motions, seed))
     rows = chosen.repeat_interleave(levels)
-    valid = valid_poses(shard, chosen.numpy()).repeat_interleave(levels, dim=0)
+    valid = valid_poses(shard, chosen.numpy(), markers=markers).repeat_interleave(levels, dim=0)
     invalid = []
     denoiser.eval()
     for start in range(0, len(rows), batch):
@@ -115,13 +115,13 @@ def build_bank(shard: InteractionShard, denoiser: Denoiser, levels: int, seed: i
         x_t = a.sqrt() * x0 + (1 - a).sqrt() * torch.randn(x0.shape, generator=g)
         cond = conditions_from_shard(shard, r.numpy())
         states = denoiser.denormalize(denoiser(x_t, k, cond))
-        pose = simplified_last_pose(states, cond.offsets, shard.fps)
+        pose = simplified_last_pose(states, cond.offsets, shard.fps, markers)
         invalid.append(to_object_frame(pose, cond.object_pose))
     return FieldBank(torch.cat(invalid), valid, rows)
 
 
 def random_rigid(pose: torch.Tensor, config: FieldTrainConfig, g: torch.Generator, near: bool = False) -> torch.Tensor:
-    """(B, 23, 3) -> (B, 23, 3): turned about the vertical through the root (point 22),
+    """(B, N, 3) -> (B, N, 3): turned about the vertical through the root (point 22),
     shifted; a share of the batch is left as it is. ``near``: the small ranges
     (``near_turn`` ...), every pose moved."""
     b = pose.shape[0]
@@ -135,7 +135,7 @@ def random_rigid(pose: torch.Tensor, config: FieldTrainConfig, g: torch.Generato
     c, s = angle.cos(), angle.sin()
     rot = torch.zeros(b, 3, 3)
     rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = c, -s, s, c, 1.0
-    pivot = pose[:, -1:].clone()
+    pivot = pose[:, ROOT_POINT:ROOT_POINT + 1].clone()
     pivot[..., 2] = 0
     return (pose - pivot) @ rot.transpose(1, 2) + pivot + shift[:, None]
 
@@ -153,7 +153,8 @@ def train_field(
     if field_config is None:
         return NearestAnchorField(distinct_poses(valid_poses(shard)))
     dist_info = dist_info or init_distributed()
-    bank = build_bank(shard, denoiser, config.levels, config.train.seed, motions=config.bank_motions)
+    bank = build_bank(shard, denoiser, config.levels, config.train.seed, motions=config.bank_motions,
+                      markers=field_config.markers)
     torch.manual_seed(config.train.seed)
     field = InteractionField(field_config)
     # the field sees only its first points (config.points; local_points with local

@@ -78,7 +78,8 @@ class FieldGuidance:
             return self.field.encode_object(conditions.object_points)
 
     def objective(self, states: torch.Tensor, conditions: Conditions, prepared: torch.Tensor) -> torch.Tensor:
-        pose = simplified_last_pose(states, conditions.offsets.to(states.dtype), self.fps)
+        markers = getattr(getattr(self.field, "config", None), "markers", 0)
+        pose = simplified_last_pose(states, conditions.offsets.to(states.dtype), self.fps, markers)
         pose = to_object_frame(pose, conditions.object_pose.to(states.dtype))
         return self.field.energy(pose, conditions.object_points, object_token=prepared)
 
