@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
 from core.diffusion.training import TrainConfig
@@ -79,6 +80,27 @@ def test_field_training_reduces_error():
     assert err["after_m"] < 0.5 * err["before_m"]
     assert valid_poses(shard).shape == (6, 23, 3)
     assert isinstance(train_field(shard, den, None, cfg), NearestAnchorField)
+
+
+def test_a_field_with_markers_and_near_moves_trains_and_guides():
+    from core.diffusion.conditions import conditions_from_shard
+    from core.guidance import FieldGuidance
+
+    shard = tiny_shard(n=6)
+    den = tiny_denoiser(shard=shard)
+    cfg = FieldTrainConfig(train=TrainConfig(steps=60, batch_size=16, lr=3e-3, one_cycle=True, weight_decay=0.0,
+                                             log_every=1000, checkpoint_every=1000), levels=2, near_share=0.5)
+    config = FieldConfig(d_model=32, layers=1, local=True, local_points=64, markers=8)
+    field = train_field(shard, den, config, cfg, log=None)
+    bank = build_bank(shard, den, cfg.levels, 0, markers=8)
+    assert bank.valid.shape[1:] == (31, 3)
+    err = field_errors(field, bank, shard)
+    assert err["after_m"] < 0.5 * err["before_m"]
+    rows = np.arange(len(shard))
+    cond = conditions_from_shard(shard, rows)
+    g = FieldGuidance(field)
+    energy = g.objective(torch.from_numpy(np.asarray(shard.states[rows])).float(), cond, g.prepare(cond))
+    assert energy.shape == (6,) and torch.isfinite(energy).all()
 
 
 def test_nearest_surface_vector_points_at_the_nearest_object_point():
