@@ -147,6 +147,26 @@ def test_dataset_is_deterministic_resumable_and_loads(tmp_path):
         _dataset(tmp_path / "a", model=other)
 
 
+def test_data_report_counts_empty_trees_and_why(tmp_path):
+    """Trees pruned to nothing still count as units, with their prune reasons; a dataset
+    of only empty trees gets a report, not an error."""
+    from core.commands.data_report import main as report_main
+    from core.rollout.report import data_report
+
+    _dataset(tmp_path / "mixed")
+    report = data_report(tmp_path / "mixed", sample=8, surface_sample=0, real_skate=0.05)
+    assert report["counts"]["units"] == 4 and report["counts"]["empty_units"] == 0
+    _dataset(tmp_path / "empty", model=GlideBack(speed=0.0))      # every branch stationary
+    report = data_report(tmp_path / "empty", sample=8, surface_sample=0, real_skate=0.05)
+    assert report["counts"]["units"] == 4 and report["counts"]["empty_units"] == 4
+    assert report["counts"]["sequences"] == {"train": 0, "val": 0} and report["prune_reasons"]["stationary"] > 0
+    from core.io.mocap_dataset import default_mocap_dir
+
+    if default_mocap_dir() is not None:   # the command compares with real CMU walking
+        assert report_main([str(tmp_path / "empty"), "--json", "--plots", str(tmp_path / "plots")]) == 0
+        assert not (tmp_path / "plots").exists() or not list((tmp_path / "plots").iterdir())
+
+
 def test_data_report_scores_the_body_surface(tmp_path):
     from core.rollout.report import data_report
 

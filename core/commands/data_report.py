@@ -22,12 +22,12 @@ def add_parser(sub) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from core.errors import InputError
-    from core.rollout.report import _shard_files, data_report, plot_stick_figures, plot_tree
+    from core.rollout.report import _shard_files, _unit_files, data_report, plot_stick_figures, plot_tree
 
-    if not _shard_files(args.dir):
-        raise InputError(f"no dataset shards under {str(args.dir)!r} (expected train/ and val/ with shard-*.npz)")
+    if not _unit_files(args.dir):
+        raise InputError(f"no dataset units under {str(args.dir)!r} (expected train/ and val/ with shard-*.json)")
     report = data_report(args.dir, sample=args.sample, surface_sample=args.surface_sample)
-    if args.plots is not None:
+    if args.plots is not None and _shard_files(args.dir):  # an all-empty dataset has no tree to draw
         args.plots.mkdir(parents=True, exist_ok=True)
         files = _shard_files(args.dir)
         biggest = max(files, key=lambda p: json.loads(p.with_suffix(".json").read_text())["sequences"])

@@ -47,6 +47,11 @@ def _shard_files(root: Path) -> list[Path]:
     return sorted(p for p in root.glob("*/shard-*.npz") if not p.name.endswith(".tmp.npz"))
 
 
+def _unit_files(root: Path) -> list[Path]:
+    """The statistics file of every finished unit (a shard or an empty tree)."""
+    return sorted(p for p in root.glob("*/shard-*.json") if not p.name.endswith(".tmp.json"))
+
+
 def real_walking_skate(windows: int = 150) -> float:
     from core.io.mocap_dataset import load_mocap_dataset
 
@@ -70,7 +75,8 @@ def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int =
 
     root = Path(root)
     files = _shard_files(root)
-    stats = [json.loads(p.with_suffix(".json").read_text()) for p in files if p.with_suffix(".json").exists()]
+    # every finished unit, empty trees included (their prune reasons say why they are empty)
+    stats = [json.loads(p.read_text()) for p in _unit_files(root)]
     empties = list(root.glob("*/shard-*.empty"))
     pruned: dict[str, int] = {}
     for st in stats:
@@ -123,7 +129,7 @@ def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int =
     q = [0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0]
     return {
         "dir": str(root),
-        "counts": {"sequences": counts, "units": len(stats) + 0, "empty_units": len(empties),
+        "counts": {"sequences": counts, "units": len(stats), "empty_units": len(empties),
                    "anchors": len({st["anchor_id"] for st in stats}), "objects_by_kind": kinds},
         "prune_reasons": pruned,
         "start_distance_m": {f"q{int(100 * k)}": float(np.quantile(start_d, k)) for k in q} if len(start_d) else {},
