@@ -46,7 +46,7 @@ def test_pose_points_carry_markers_after_the_root():
     frames = 4
     rot = np.tile(seated_rotations(), (frames, 1, 1, 1))
     root = np.tile([0.0, 0.0, 0.5], (frames, 1))
-    offsets = torch.from_numpy(skel.offsets)[None]
+    offsets = torch.from_numpy(np.array(skel.offsets))[None]
     states = pose_state_from_motion(torch.from_numpy(rot)[None], torch.from_numpy(root)[None], offsets, 30.0)
     plain = simplified_last_pose(states.double(), offsets, markers=0)
     marked = simplified_last_pose(states.double(), offsets, markers=16)
