@@ -16,8 +16,9 @@ position is ``joints[bone] + R_world[bone] @ local``, with ``local`` its rest of
 from the bone's joint (the template's rest pose has identity rotations). Rigid
 attachment, not blended skinning: exact for the chosen vertices to within their
 other bones' small weights, differentiable, and a few multiplications per marker.
-The vertices: farthest-point samples of the surface of the pelvis, thighs, lower
-spine and hands (what sits and what grasps), a fixed, seeded choice.
+The vertices: farthest-point samples over the pelvis, thighs and hands (what sits and
+what grasps; the lower spine is asked for too, but none of its vertices is skinned 90%
+to it in the shipped template), a fixed choice.
 """
 
 from __future__ import annotations

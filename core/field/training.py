@@ -52,7 +52,8 @@ class FieldTrainConfig:
 
 @dataclass(frozen=True)
 class FieldBank:
-    """invalid: (M, 23, 3) X; valid: (M, 23, 3) Y; rows: (M,) which motion (object)."""
+    """invalid: (M, N, 3) X; valid: (M, N, 3) Y (N = 23 pose points + the field's
+    markers); rows: (M,) which motion (object)."""
 
     invalid: torch.Tensor
     valid: torch.Tensor
