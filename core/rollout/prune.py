@@ -106,8 +106,8 @@ def prune_check(rotations: torch.Tensor, joints: torch.Tensor, next_joints: torc
     supported = clearance.min(-1).values < 0.03
     lifted = (z.min(-1).values > config.float_height) & ~supported
     mark(_max_run(lifted) >= config.float_frames, 1)
+    cp, cr = capsule_points(joints, offsets)
     if landing:
-        cp, cr = capsule_points(joints, offsets)
         pen = cr - sdf(cp)                                             # (N, F, C*S)
         if landing_allowance is not None:
             allow = landing_allowance.to(pen.dtype)
@@ -122,7 +122,6 @@ def prune_check(rotations: torch.Tensor, joints: torch.Tensor, next_joints: torc
             pen = pen[..., keep]
         mark(pen.amax((-1, -2)) > config.landing_tolerance, 2)
     else:
-        cp, cr = capsule_points(joints, offsets)
         mark(((-clearance).amax((-1, -2)) > config.sphere_tolerance)
              | ((cr - sdf(cp)).amax((-1, -2)) > config.approach_tolerance), 2)
     knee = axis_angle_from_matrix(rotations[:, :, list(_KNEES)])[..., 0]   # (N, F, 2)

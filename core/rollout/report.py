@@ -49,7 +49,7 @@ def _shard_files(root: Path) -> list[Path]:
 
 def _unit_files(root: Path) -> list[Path]:
     """The statistics file of every finished unit (a shard or an empty tree)."""
-    return sorted(p for p in root.glob("*/shard-*.json") if not p.name.endswith(".tmp.json"))
+    return sorted(root.glob("*/shard-*.json"))   # temporaries are shard-*.json.<pid>.tmp
 
 
 def real_walking_skate(windows: int = 150) -> float:
