@@ -19,7 +19,7 @@ from core.rollout.body import sphere_points
 from core.rollout.dataset import DatasetConfig, merge, object_sdf, run_units
 from core.rollout.prune import REASONS, PruneConfig
 from core.rollout.sdf import GridSDF
-from core.rollout.tree import RolloutConfig, grow_tree
+from core.rollout.tree import RolloutConfig, grow_tree, steering_point
 from core.skeleton import JOINT_INDEX, Skeleton
 
 # the stand-in model glides the whole pose, feet and all: it skates by construction
@@ -285,3 +285,48 @@ def test_a_sliding_foot_is_cut_and_node_skating_is_the_metric():
                                            exclude_hands=False, config=config)[0])
     assert check(PruneConfig()) == REASONS.index("skating")
     assert check(PruneConfig(max_foot_skate=float("inf"))) == -1
+
+
+def test_goals_behind_the_object_steer_round_it_first():
+    cfg = RolloutConfig(detour_depths=2)
+    goals = torch.tensor([[0.0, 4.0], [3.0, 3.0], [0.5, -4.0], [-2.0, -3.0]])   # front, 45 deg, behind x2
+    near = steering_point(goals, 1, cfg)
+    assert torch.equal(near[:2], goals[:2])                      # in front: straight at the goal
+    assert torch.allclose(near[2:], torch.tensor([[1.5, 0.0], [-1.5, 0.0]]), atol=1e-6)   # beside, goal's side
+    assert torch.equal(steering_point(goals, 3, cfg), goals)     # deeper nodes: the goal itself
+    assert torch.equal(steering_point(goals, 1, RolloutConfig()), goals)   # off by default
+
+
+def test_the_detour_brings_starts_from_behind_a_tall_object():
+    skel = Skeleton.template()
+    # the person stands 0.5 m in front of a 1 m high box (front +Y); behind it the straight way is blocked
+    a = AnchorPose("test", "lift", np.tile(np.eye(3), (22, 1, 1)), np.array([0.0, 0.55, skel.pelvis_height()]),
+                   skel.offsets, ObjectSpec("box", dict(width=0.8, depth=0.4, height=1.0)))
+
+    def behind(cfg):
+        r = _grow(GlideBack(jitter=0.2), a, cfg, seed=3)
+        bearing = torch.rad2deg(torch.atan2(r.root[:, 0, 0], r.root[:, 0, 1])).abs()
+        return int((bearing > 135).sum()), r.pruned["collision"]
+
+    base = RolloutConfig(branches=(24, 1, 1, 1, 1), max_tries=3, prune=SMALL.prune)
+    without, cut0 = behind(base)
+    with_detour, cut1 = behind(RolloutConfig(branches=base.branches, max_tries=3, prune=SMALL.prune, detour_depths=2))
+    assert with_detour > without and cut1 < cut0      # more starts from behind, fewer branches into the box
+
+
+def test_the_starts_plot_draws_every_start_where_it_is(tmp_path):
+    """The dataset-wide bird's-eye plot: a dot at each motion's start, in its object's frame."""
+    from core.data.shard import InteractionShard
+    from core.rollout.report import plot_starts
+
+    _dataset(tmp_path)
+    data = [InteractionShard.load(p) for p in sorted(tmp_path.glob("*/shard-*.npz"))]
+    img = plot_starts(tmp_path, tmp_path / "starts.png", extent=6.5)
+    assert img.shape == (700, 700, 3) and (tmp_path / "starts.png").stat().st_size > 0
+    for sh in data:
+        r_o = sh.object_pose.astype(np.float64)
+        xy = np.einsum("nji,nj->ni", r_o[:, :3, :3], -r_o[:, :3, 3])[:, :2]
+        for x, y in xy:
+            col, row = int((x + 6.5) / 13 * 699), int((6.5 - y) / 13 * 699)
+            patch = img[max(0, row - 2):row + 3, max(0, col - 2):col + 3, :3].astype(int)
+            assert (patch.sum(-1) < 600).any()        # something coloured there, not the white background

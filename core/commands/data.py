@@ -84,7 +84,7 @@ def build_model(name: str, mocap_dir: Path | None = None, humor_weights: Path | 
 
 def _run(args: argparse.Namespace) -> int:
     from core.errors import InputError
-    from core.rollout.dataset import DatasetConfig, merge, run_units
+    from core.rollout.dataset import DatasetConfig, merge, rollout_config, run_units
 
     if args.merge:
         summary = merge(args.out)
@@ -99,7 +99,7 @@ def _run(args: argparse.Namespace) -> int:
     if not anchors:
         raise InputError(f"no {args.action} anchors to grow from")
     model = build_model(args.model, args.mocap_dir, args.humor_weights)
-    config = DatasetConfig(args.action, args.seed, args.trees_per_anchor)
+    config = DatasetConfig(args.action, args.seed, args.trees_per_anchor, rollout=rollout_config(args.action))
 
     def progress(unit, stats):
         if not args.quiet:

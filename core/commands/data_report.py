@@ -13,7 +13,7 @@ def add_parser(sub) -> None:
     p = sub.add_parser("data-report", help="counts, prune reasons, distances, foot skating, penetration of a dataset")
     p.add_argument("dir", type=Path)
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
-    p.add_argument("--plots", type=Path, default=None, help="write data_<action>_tree.png and data_<action>_examples.png here")
+    p.add_argument("--plots", type=Path, default=None, help="write data_<action>_tree.png, data_<action>_examples.png and data_<action>_starts.png here")
     p.add_argument("--sample", type=int, default=600, help="sequences sampled for the per-motion metrics")
     p.add_argument("--surface-sample", type=int, default=120,
                    help="of those, sequences scored on the body surface (approach penetration, last-frame D2O)")
@@ -22,7 +22,7 @@ def add_parser(sub) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from core.errors import InputError
-    from core.rollout.report import _shard_files, _unit_files, data_report, plot_stick_figures, plot_tree
+    from core.rollout.report import _shard_files, _unit_files, data_report, plot_starts, plot_stick_figures, plot_tree
 
     if not _unit_files(args.dir):
         raise InputError(f"no dataset units under {str(args.dir)!r} (expected train/ and val/ with shard-*.json)")
@@ -34,7 +34,8 @@ def _run(args: argparse.Namespace) -> int:
         action = json.loads((args.dir / "manifest.json").read_text())["action"]
         plot_tree(biggest, args.plots / f"data_{action}_tree.png")
         plot_stick_figures(biggest, args.plots / f"data_{action}_examples.png")
-        report["plots"] = [str(args.plots / f"data_{action}_tree.png"), str(args.plots / f"data_{action}_examples.png")]
+        plot_starts(args.dir, args.plots / f"data_{action}_starts.png")
+        report["plots"] = [str(args.plots / f"data_{action}_{name}.png") for name in ("tree", "examples", "starts")]
     if args.json:
         print(json.dumps(report))
     else:

@@ -49,6 +49,12 @@ class DatasetConfig:
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
 
 
+def rollout_config(action: str) -> RolloutConfig:
+    """The default tree settings of an action's dataset: sit trees detour round the
+    seat to reach starts behind it (``core.rollout.tree``), lift trees do not."""
+    return RolloutConfig(detour_depths=2) if action == "sit" else RolloutConfig()
+
+
 def unit_seed(seed: int, unit: int) -> int:
     return int.from_bytes(hashlib.sha256(f"nifty-data-{seed}-{unit}".encode()).digest()[:7], "little")
 

@@ -208,6 +208,43 @@ def plot_tree(shard_path: str | Path, out_png: str | Path, extent: float = 6.5) 
     c.save(out_png)
 
 
+def plot_starts(root: str | Path, out_png: str | Path, extent: float = 6.5, most: int = 20000,
+                seed: int = 0) -> np.ndarray:
+    """Bird's-eye view of where the motions of a whole dataset start, in their objects'
+    frames (front +Y, red tick): up to ``most`` start points as dots coloured by bearing,
+    rings every metre, and the share of starts per 45-degree sector drawn as a rose
+    (dark outline; its radius is 6 m for the fullest sector, area-true: radius ~ sqrt).
+    Returns the picture, (700, 700, 3) uint8."""
+    from core.rollout.plot import Canvas, colour
+
+    starts = []
+    for p in _shard_files(Path(root)):
+        r_o = InteractionShard.load(p).object_pose.astype(np.float64)
+        starts.append(np.einsum("nji,nj->ni", r_o[:, :3, :3], -r_o[:, :3, 3])[:, :2])
+    xy = np.concatenate(starts) if starts else np.zeros((0, 2))
+    c = Canvas(700, 700, (-extent, extent), (-extent, extent))
+    for r in (1, 2, 3, 4, 5, 6):
+        t = np.linspace(0, 2 * np.pi, 200)
+        c.line(r * np.cos(t), r * np.sin(t), (225, 225, 225))
+    bearing = np.arctan2(xy[:, 0], xy[:, 1]) % (2 * np.pi)
+    pick = np.random.default_rng(seed).permutation(len(xy))[:most]
+    for k in range(12):
+        m = pick[(bearing[pick] / (2 * np.pi) * 12).astype(int) == k]
+        c.dots(xy[m, 0], xy[m, 1], colour(k, 12), 1)
+    sectors = np.histogram((np.degrees(bearing) + 22.5) % 360, bins=8, range=(0, 360))[0]
+    if sectors.max() > 0:
+        radius = 6.0 * np.sqrt(sectors / sectors.max())
+        rx, ry = [], []
+        for k, r in enumerate(radius):   # a wedge per sector, its bearing from the front
+            for a in np.radians(np.linspace(k * 45 - 22.5, k * 45 + 22.5, 10)):
+                rx.append(r * np.sin(a))
+                ry.append(r * np.cos(a))
+        c.polygon(rx, ry, (60, 60, 60), 1)
+    c.line([0, 0], [0, 0.6], (200, 0, 0), 1)   # the object's front (+Y)
+    c.save(out_png)
+    return c.img
+
+
 _BONES = [(j, p) for j, p in enumerate((-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19)) if p >= 0]
 
 

@@ -12,7 +12,16 @@ Paths whose first pelvis position is within ``min_start_distance`` of the object
 
 The trajectory goal of a child at depth 1 is a random floor point ``start_radius`` from
 the object in a random direction (all directions); deeper children jitter their
-parent's goal by ``goal_jitter`` radians.
+parent's goal by ``goal_jitter`` radians. A goal behind the object (more than
+``detour_bearing`` from its front, +Y) is not steered at directly by the first
+``detour_depths`` nodes: the straight way there from a seated anchor runs through the
+seat's back, so nearly every such branch was cut as a collision and approaches from
+behind were rare (74 of 36,673 sit motions). Those nodes steer at a waypoint beside the
+object instead (``detour_radius`` out, at ``detour_side`` from the front, on the goal's
+side), and the deeper nodes at the goal: played forwards, the person walks round the
+object and turns into the seat. Off by default (``detour_depths`` 0); sit datasets turn it
+on (``core.rollout.dataset.rollout_config``): lift objects have no back, and lift
+approaches already come evenly from every side.
 """
 
 from __future__ import annotations
@@ -37,6 +46,10 @@ class RolloutConfig:
     start_radius: tuple[float, float] = (3.0, 6.0)
     goal_jitter: float = 0.35
     landing_goal_weight: float = 0.3   # the first node: the pose matters more than the path
+    detour_bearing: float = 100.0      # degrees from the object's front beyond which a goal is "behind"
+    detour_depths: int = 0             # nodes from the anchor that steer at the waypoint instead (0: none)
+    detour_side: float = 90.0          # the waypoint's bearing from the front, degrees (on the goal's side)
+    detour_radius: float = 1.5         # the waypoint's floor distance from the object, m
     prune: PruneConfig = field(default_factory=PruneConfig)
 
     @property
@@ -58,6 +71,19 @@ class TreeResult:
     pruned: dict
     leaves: int
     nodes: list
+
+
+def steering_point(goal: torch.Tensor, depth: int, config: RolloutConfig) -> torch.Tensor:
+    """(B, 2) goals (object frame, front +Y) -> (B, 2) the floor points the nodes at
+    ``depth`` steer at: the goal itself, or for a goal behind the object in the first
+    ``detour_depths`` nodes, the waypoint beside the object on the goal's side."""
+    if depth > config.detour_depths:
+        return goal
+    bearing = torch.atan2(goal[:, 0], goal[:, 1])              # 0 = the front, +-pi = behind
+    behind = bearing.abs() > math.radians(config.detour_bearing)
+    side = torch.where(bearing >= 0, 1.0, -1.0) * math.radians(config.detour_side)
+    waypoint = torch.stack([torch.sin(side), torch.cos(side)], -1) * config.detour_radius
+    return torch.where(behind[:, None], waypoint.to(goal.dtype), goal)
 
 
 def grow_tree(anchor_rotations: torch.Tensor, anchor_root: torch.Tensor, offsets, model: ReverseMotionModel,
@@ -103,7 +129,7 @@ def grow_tree(anchor_rotations: torch.Tensor, anchor_root: torch.Tensor, offsets
                 c, s = torch.cos(jitter), torch.sin(jitter)
                 goal = torch.stack([c * g[:, 0] - s * g[:, 1], s * g[:, 0] + c * g[:, 1]], -1)
             history = PoseHistory(parent["rot"][rows, :2], parent["root"][rows, :2], offsets_t)
-            prop = model.propose_previous(history, TrajectoryGoal(goal, torch.zeros(2), config.landing_goal_weight if depth == 1 else 1.0), generator, 1)
+            prop = model.propose_previous(history, TrajectoryGoal(steering_point(goal, depth, config), torch.zeros(2), config.landing_goal_weight if depth == 1 else 1.0), generator, 1)
             joints, _ = forward_kinematics(prop.rotations, prop.root, offsets_t)
             reason = prune_check(prop.rotations, joints, parent["joints"][rows, 0], prop.cost, sdf, offsets_np,
                                  landing=depth == 1, exclude_hands=exclude_hands, config=config.prune,
