@@ -9,7 +9,9 @@ from core.errors import MotionFormatError
 from core.motion import Motion, load_motion_npz, save_motion_npz
 from core.motion.canonical import canonicalize, facing_yaw
 from core.motion.normalization import NormalizationStats
-from core.motion.pose_state import LAYOUT, STATE_SIZE, motion_from_pose_state, pose_state_from_motion
+from core.motion.pose_state import (
+    LAYOUT, STATE_SIZE, motion_from_pose_state, pose_state_from_motion, root_rotation_from_positions,
+)
 from core.motion.resample import resample
 from core.rotations import matrix_from_axis_angle, quat_from_axis_angle
 from core.skeleton import (
@@ -97,6 +99,35 @@ def test_pose_state_round_trip():
     rot, root = motion_from_pose_state(state, m.fps)
     back = Motion.from_matrices(rot.numpy(), root.numpy(), m.skeleton)
     np.testing.assert_allclose(back.joints(), m.joints(), atol=1e-9)
+
+
+def test_a_consistent_state_keeps_its_root_rotation():
+    m, _ = canonicalize(random_motion(150, seed=3))
+    offsets = torch.from_numpy(m.skeleton.offsets)
+    state = pose_state_from_motion(torch.from_numpy(m.rotation_matrices()), torch.from_numpy(m.root_translation), offsets, m.fps)
+    np.testing.assert_allclose(root_rotation_from_positions(state, offsets).numpy(), m.rotation_matrices()[:, 0], atol=1e-9)
+    plain, _ = motion_from_pose_state(state, m.fps)
+    checked, _ = motion_from_pose_state(state, m.fps, offsets)
+    assert torch.equal(plain, checked)
+
+
+def test_a_collapsed_root_6d_is_recovered_from_the_positions():
+    """A denoiser unsure of the heading shrinks the root's 6D; where its columns lose their
+    horizontal part, Gram-Schmidt tips the body over. The position channel still knows."""
+    m, _ = canonicalize(random_motion(60, seed=4))
+    offsets = torch.from_numpy(m.skeleton.offsets)
+    state = pose_state_from_motion(torch.from_numpy(m.rotation_matrices()), torch.from_numpy(m.root_translation), offsets, m.fps)
+    bad = state.clone()
+    root6 = bad[20:24, LAYOUT.rotations][:, :6]
+    bad[20:24, LAYOUT.rotations.start:LAYOUT.rotations.start + 6] = root6 * 0.05 + torch.tensor([0.0, 0, -0.05, 0, 0, -0.15], dtype=bad.dtype)
+    up = lambda rot: rot[:, 0, :, 2]          # noqa: E731  the pelvis's local z axis in the world
+    truth = torch.from_numpy(m.rotation_matrices())
+    plain, _ = motion_from_pose_state(bad, m.fps)
+    tipped = torch.rad2deg(torch.arccos((up(plain[20:24]) * up(truth[20:24])).sum(-1).clamp(-1, 1)))
+    assert (tipped > 45).all()                      # the plain recovery tips the body over
+    fixed, _ = motion_from_pose_state(bad, m.fps, offsets)
+    np.testing.assert_allclose(fixed[20:24, 0].numpy(), truth[20:24, 0].numpy(), atol=1e-9)
+    assert torch.equal(fixed[:20], plain[:20]) and torch.equal(fixed[:, 1:], plain[:, 1:])   # only the bad root frames move
 
 
 def test_pose_state_batched_and_differentiable():

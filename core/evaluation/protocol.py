@@ -53,7 +53,7 @@ def motion_in_object_frame(states: torch.Tensor, object_pose: np.ndarray, offset
     from core.motion.pose_state import motion_from_pose_state
     from core.skeleton import Skeleton
 
-    rot, root = motion_from_pose_state(states.double()[None], fps)
+    rot, root = motion_from_pose_state(states.double()[None], fps, torch.as_tensor(np.asarray(offsets, np.float64)))
     rot, root = rot[0].numpy().copy(), root[0].numpy()
     inv = np.linalg.inv(np.asarray(object_pose, dtype=np.float64))
     rot[:, 0] = inv[:3, :3] @ rot[:, 0]

@@ -18,15 +18,25 @@ Velocities at frame t are (x_t - x_{t-1}) * fps; frame 0 copies frame 1's.
 The way back (``motion_from_pose_state``) takes the rotations from the 6D channel and
 the root's floor-plane path by integrating the root velocity from the first frame's
 root translation, its height from the root translation channel -- as the paper does, so
-that guidance on the last frame moves the whole path.
+that guidance on the last frame moves the whole path. Given the skeleton's offsets it
+also checks the root's rotation against the position channel (``reconcile_root_rotation``):
+a denoiser unsure of the heading (turning round a chair) predicts a root 6D that shrinks
+towards zero, and where both its columns lose their horizontal part Gram-Schmidt tips
+the whole body over for a few frames (the sampled sits did this in 8-14% of candidates;
+real motion never) while the predicted joint positions stay upright.
 """
 
 from __future__ import annotations
 
 import torch
 
-from core.rotations import axis_angle_from_matrix, matrix_from_sixd, sixd_from_matrix
-from core.skeleton import NUM_JOINTS, forward_kinematics
+from core.rotations import axis_angle_from_matrix, matrix_from_axis_angle, matrix_from_sixd, sixd_from_matrix
+from core.skeleton import JOINT_INDEX, NUM_JOINTS, forward_kinematics
+
+# the pelvis's children whose positions fix its rotation
+_PELVIS_CHILDREN = (JOINT_INDEX["left_hip"], JOINT_INDEX["right_hip"], JOINT_INDEX["spine1"])
+ROOT_AGREE_DEG = 15.0   # up to this far apart, the 6D root rotation is kept as it is
+ROOT_TRUST_DEG = 30.0   # from this far apart on, the position channel's rotation is taken
 
 STATE_SIZE = 336
 
@@ -95,12 +105,50 @@ def root_path_from_pose_state(state: torch.Tensor, fps: float) -> torch.Tensor:
     return torch.cat([xy, root[..., 2:3]], dim=-1)
 
 
-def motion_from_pose_state(state: torch.Tensor, fps: float) -> tuple[torch.Tensor, torch.Tensor]:
+def root_rotation_from_positions(state: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
+    """(..., F, 336) states, (..., 22, 3) offsets -> (..., F, 3, 3): the pelvis rotation
+    that best maps its children's rest offsets (hips, spine) onto the position channel's
+    pelvis-to-child vectors (Kabsch)."""
+    pos = state[..., LAYOUT.positions].reshape(state.shape[:-1] + (NUM_JOINTS, 3))
+    kids = list(_PELVIS_CHILDREN)
+    vectors = pos[..., kids, :] - pos[..., :1, :]                         # (..., F, 3, 3)
+    rest = offsets.to(state.dtype)[..., None, kids, :].expand_as(vectors)   # (..., F, 3, 3)
+    u, _, vh = torch.linalg.svd(rest.transpose(-1, -2) @ vectors)          # sum_k o_k v_k^T
+    v = vh.transpose(-1, -2)
+    sign = torch.linalg.det(v @ u.transpose(-1, -2))
+    fix = torch.diag_embed(torch.stack([torch.ones_like(sign), torch.ones_like(sign), sign], -1))
+    return v @ fix @ u.transpose(-1, -2)
+
+
+def reconcile_root_rotation(rotations: torch.Tensor, state: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
+    """(..., F, 22, 3, 3) local rotations from the 6D channel -> the same with the root's
+    rotation moved towards the position channel's (``root_rotation_from_positions``)
+    where the two disagree: kept up to ``ROOT_AGREE_DEG`` apart, taken whole from
+    ``ROOT_TRUST_DEG``, interpolated between (no jump where the disagreement grows).
+    A consistent state (e.g. from ``pose_state_from_motion``) is returned unchanged."""
+    r6 = rotations[..., 0, :, :]
+    delta = axis_angle_from_matrix(r6.transpose(-1, -2) @ root_rotation_from_positions(state, offsets))
+    angle = torch.rad2deg(delta.norm(dim=-1, keepdim=True))
+    weight = ((angle - ROOT_AGREE_DEG) / (ROOT_TRUST_DEG - ROOT_AGREE_DEG)).clamp(0.0, 1.0)
+    if not bool((weight > 0).any()):
+        return rotations
+    out = rotations.clone()
+    out[..., 0, :, :] = r6 @ matrix_from_axis_angle(weight * delta)
+    return out
+
+
+def motion_from_pose_state(state: torch.Tensor, fps: float,
+                           offsets: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """(..., F, 336) -> local rotations (..., F, 22, 3, 3) and root path (..., F, 3).
+    With the skeleton's (..., 22, 3) ``offsets``, the root rotation is reconciled with
+    the position channel (see the module docstring).
 
     Differentiable: guidance back-propagates through it.
     """
-    return rotations_from_pose_state(state), root_path_from_pose_state(state, fps)
+    rotations = rotations_from_pose_state(state)
+    if offsets is not None:
+        rotations = reconcile_root_rotation(rotations, state, offsets)
+    return rotations, root_path_from_pose_state(state, fps)
 
 
 def joint_positions_from_pose_state(state: torch.Tensor) -> torch.Tensor:
