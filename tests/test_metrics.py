@@ -194,14 +194,15 @@ def test_pose_from_joints_reproduces_the_joints():
 # --- aggregation, N_A, files ---------------------------------------------------------------
 
 
-def metrics_row(d2o, pen, skate=0.5, skel=float("nan"), iou=float("nan")) -> MotionMetrics:
-    return MotionMetrics("sit", 150, skate, d2o, pen, 120, 0, skel, -1 if np.isnan(skel) else 0, iou)
+def metrics_row(d2o, pen, skate=0.5, skel=float("nan"), iou=float("nan"), tipped=0) -> MotionMetrics:
+    return MotionMetrics("sit", 150, skate, d2o, pen, 120, 0, skel, -1 if np.isnan(skel) else 0, iou, tipped)
 
 
 def test_summary_has_the_papers_columns():
     rows = [metrics_row(0.0, 0.01, 0.2, 0.5, 1.0), metrics_row(0.015, 0.05, 0.4, 1.5, 0.0),
-            metrics_row(1.0, 0.0, 0.6), metrics_row(0.5, 0.5, 0.8)]
+            metrics_row(1.0, 0.0, 0.6, tipped=3), metrics_row(0.5, 0.5, 0.8)]
     s = summarize(rows)
+    assert s.pct_tipped == pytest.approx(25.0)
     assert s.num_motions == 4
     assert s.foot_skate == pytest.approx(0.5)
     assert s.pct_d2o_within_2cm == pytest.approx(50.0)
@@ -210,6 +211,27 @@ def test_summary_has_the_papers_columns():
     assert s.contact_iou == pytest.approx(0.5)
     assert s.num_reaching == 2 and s.pct_penetration_within_2cm == pytest.approx(50.0)
     assert json.loads(json.dumps(s.as_dict()))["num_reaching"] == 2
+
+
+def test_a_body_lying_in_the_air_is_tipped_and_bending_or_sitting_is_not():
+    from core.metrics.upright import body_leans, tipped_frames
+
+    skeleton = Skeleton.template()
+    frames = 10
+    rot = np.tile(np.eye(3), (frames, 22, 1, 1))
+    root = np.tile([0.0, 0.0, skeleton.pelvis_height()], (frames, 1))
+    standing = Motion.from_matrices(rot, root, skeleton).joints()
+    torso, legs = body_leans(standing)
+    assert torso.max() < 10 and legs.max() < 10 and tipped_frames(standing) == 0
+    # frames 3-5: the whole body turned 80 degrees about the x axis (lying in the air)
+    lying = rot.copy()
+    lying[3:6, 0] = matrix_from_axis_angle(np.array([np.radians(80.0), 0.0, 0.0]))
+    assert tipped_frames(Motion.from_matrices(lying, root, skeleton).joints()) == 3
+    # bending over at the hips (spine1 turned 85 degrees forward): the torso leans, the legs do not
+    bent = rot.copy()
+    bent[:, JOINT_INDEX["spine1"]] = matrix_from_axis_angle(np.array([np.radians(85.0), 0.0, 0.0]))
+    joints = Motion.from_matrices(bent, root, skeleton).joints()
+    assert body_leans(joints)[0].max() > 60 and tipped_frames(joints) == 0
 
 
 def test_approach_frames_per_action():

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import torch
 
-COLUMNS = ("foot_skate", "pct_d2o_within_2cm", "d2o_p95_m", "pct_penetration_within_2cm", "num_reaching", "G",
-           "seconds_per_scene")
+COLUMNS = ("foot_skate", "pct_d2o_within_2cm", "d2o_p95_m", "pct_penetration_within_2cm", "num_reaching", "pct_tipped",
+           "G", "seconds_per_scene")
 ABLATIONS = (("field_distance", "ablation: single-distance field"),
              ("field_nearest_anchor", "ablation: nearest-anchor field"))
 

@@ -108,11 +108,13 @@ def main(args: argparse.Namespace) -> int:
         print(f"{row['motion']}: skate {row['foot_skate']:.3f} cm/frame, D2O {row['d2o_m'] * 100:.1f} cm, "
               f"penetration {row['penetration_m'] * 100:.1f} cm (first {row['approach_frames']} frames)"
               + ("" if row["skeleton_distance_m"] is None else f", skel. dist {row['skeleton_distance_m']:.3f} m")
-              + ("" if row["contact_iou"] is None else f", contact IoU {row['contact_iou']:.2f}"))
+              + ("" if row["contact_iou"] is None else f", contact IoU {row['contact_iou']:.2f}")
+              + (f", TIPPED OVER in {row['tipped_frames']} frames" if row["tipped_frames"] else ""))
     s = report["summary"]
     fmt = lambda v, f: "-" if v is None else format(v, f)  # noqa: E731
     print(f"summary over {s['num_motions']} motions: foot skate {fmt(s['foot_skate'], '.3f')}, "
           f"%D2O<=2cm {fmt(s['pct_d2o_within_2cm'], '.1f')}, D2O p95 {fmt(s['d2o_p95_m'], '.3f')} m, "
           f"skel. dist {fmt(s['skeleton_distance_m'], '.3f')} m, contact IoU {fmt(s['contact_iou'], '.2f')}, "
-          f"%pen<=2cm {fmt(s['pct_penetration_within_2cm'], '.1f')} (of {s['num_reaching']} reaching)")
+          f"%pen<=2cm {fmt(s['pct_penetration_within_2cm'], '.1f')} (of {s['num_reaching']} reaching), "
+          f"tipped over {fmt(s['pct_tipped'], '.1f')}%")
     return 0

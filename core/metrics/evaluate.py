@@ -19,6 +19,7 @@ from core.metrics.foot_skate import foot_skating
 from core.metrics.object_geometry import ObjectGeometry, object_geometry
 from core.metrics.penetration import penetration_depth
 from core.metrics.proximity import contact_iou, contact_vertices, distance_to_object
+from core.metrics.upright import tipped_frames
 from core.motion.motion import Motion
 
 REACH_THRESHOLD_M = 0.02  # "<= 2 cm": D2O and penetration both use it
@@ -36,6 +37,8 @@ class MotionMetrics:
         object frame, metres; NaN without anchors. nearest_anchor: its index (-1).
     contact_iou: IoU of the body vertices in contact for the last pose and for the
         nearest anchor's pose; NaN without anchors or when neither touches.
+    tipped_frames: frames where torso and legs both lean over 60 degrees from the vertical
+        (``core.metrics.upright``; real motion: none).
     """
 
     action: str
@@ -48,6 +51,7 @@ class MotionMetrics:
     skeleton_distance_m: float
     nearest_anchor: int
     contact_iou: float
+    tipped_frames: int = 0
 
     @property
     def reaches_object(self) -> bool:
@@ -66,7 +70,7 @@ class MetricsSummary:
     contact_iou: means over motions that have them (NaN if none).
     pct_penetration_within_2cm: % of the motions that reach the object (D2O <= 2 cm)
     whose approach penetration is <= 2 cm (NaN if none reaches it); num_reaching: how
-    many reach it.
+    many reach it. pct_tipped: % of motions with a tipped-over frame (``core.metrics.upright``).
     """
 
     num_motions: int
@@ -77,6 +81,7 @@ class MetricsSummary:
     contact_iou: float
     pct_penetration_within_2cm: float
     num_reaching: int
+    pct_tipped: float
 
     def as_dict(self) -> dict:
         return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in asdict(self).items()}
@@ -103,6 +108,7 @@ def summarize(metrics: list[MotionMetrics]) -> MetricsSummary:
         contact_iou=_nanmean(m.contact_iou for m in metrics),
         pct_penetration_within_2cm=float(100.0 * np.mean(pen_ok)) if reaching else float("nan"),
         num_reaching=len(reaching),
+        pct_tipped=float(100.0 * np.mean([m.tipped_frames > 0 for m in metrics])),
     )
 
 
@@ -196,6 +202,7 @@ def compute_metrics(
         skeleton_distance_m=skel_dist,
         nearest_anchor=nearest,
         contact_iou=iou,
+        tipped_frames=tipped_frames(joints),
     )
 
 
