@@ -274,10 +274,11 @@ def test_metrics_command_prints_json(tmp_path, body, capsys):
     assert main(["metrics", "--motion", str(tmp_path / "a.npz"), "--mesh", str(tmp_path / "missing.obj"), "--action", "sit"]) == 1
 
 
-def test_a_flipped_pseudonormal_sign_is_capped_by_the_capsule_bound():
+def test_a_flipped_pseudonormal_sign_is_confirmed_by_the_winding_number():
     """A recorded pose (a synthetic sit approach) where the pseudonormal sign flips: it
     reported an object point 17 cm inside the body, which winding numbers put outside and
-    the grown capsules allow at most ~3 cm."""
+    the grown capsules allow at most ~3 cm (capped, it still said 2.7 cm). The points it
+    calls deepest are confirmed by the winding number: it agrees with the exact query."""
     from pathlib import Path
 
     from core.anchors.objects import ObjectSpec
@@ -289,4 +290,4 @@ def test_a_flipped_pseudonormal_sign_is_capped_by_the_capsule_bound():
     exact = compute_metrics(motion, action="sit", obj=obj, approach=1).penetration_m
     fast = compute_metrics(motion, action="sit", obj=obj, approach=1, penetration_method="pseudonormal").penetration_m
     assert exact == 0.0
-    assert fast <= 0.02
+    assert fast == 0.0
