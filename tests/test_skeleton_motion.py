@@ -130,6 +130,21 @@ def test_a_collapsed_root_6d_is_recovered_from_the_positions():
     assert torch.equal(fixed[:20], plain[:20]) and torch.equal(fixed[:, 1:], plain[:, 1:])   # only the bad root frames move
 
 
+def test_a_healthy_root_6d_is_kept_where_the_positions_disagree():
+    """Guidance moves the last pose through the rotations, not the position channel: a
+    unit-length root 6D 40 degrees off the positions is the one to keep."""
+    from core.rotations import sixd_from_matrix
+
+    m, _ = canonicalize(random_motion(30, seed=5))
+    offsets = torch.from_numpy(m.skeleton.offsets)
+    state = pose_state_from_motion(torch.from_numpy(m.rotation_matrices()), torch.from_numpy(m.root_translation), offsets, m.fps)
+    turned = torch.from_numpy(matrix_from_axis_angle(np.array([0.0, 0.0, np.radians(40.0)]))) @ state.new_tensor(m.rotation_matrices()[-1, 0])
+    guided = state.clone()
+    guided[-1, LAYOUT.rotations.start:LAYOUT.rotations.start + 6] = sixd_from_matrix(turned)
+    rot, _ = motion_from_pose_state(guided, m.fps, offsets)
+    np.testing.assert_allclose(rot[-1, 0].numpy(), turned.numpy(), atol=1e-12)
+
+
 def test_pose_state_batched_and_differentiable():
     ms = [canonicalize(random_motion(20, seed=s))[0] for s in range(3)]
     rot = torch.stack([torch.from_numpy(m.rotation_matrices()) for m in ms])

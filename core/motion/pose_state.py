@@ -19,11 +19,15 @@ The way back (``motion_from_pose_state``) takes the rotations from the 6D channe
 the root's floor-plane path by integrating the root velocity from the first frame's
 root translation, its height from the root translation channel -- as the paper does, so
 that guidance on the last frame moves the whole path. Given the skeleton's offsets it
-also checks the root's rotation against the position channel (``reconcile_root_rotation``):
-a denoiser unsure of the heading (turning round a chair) predicts a root 6D that shrinks
-towards zero, and where both its columns lose their horizontal part Gram-Schmidt tips
-the whole body over for a few frames (the sampled sits did this in 8-14% of candidates;
-real motion never) while the predicted joint positions stay upright.
+also repairs a collapsed root rotation from the position channel
+(``reconcile_root_rotation``): a denoiser unsure of the heading (turning round a chair)
+predicts a root 6D that shrinks towards zero, and where both its columns lose their
+horizontal part Gram-Schmidt tips the whole body over for a few frames (the sampled sits
+did this in 8-14% of candidates; real motion never) while the predicted joint positions
+stay upright. Only a collapsed 6D is repaired: where it is healthy the rotation channel
+is the one to trust -- guidance moves the last pose through the rotations, not the
+positions, so there the two channels disagree by design (a guided lift's last frame: by
+37 degrees in the median).
 """
 
 from __future__ import annotations
@@ -36,7 +40,9 @@ from core.skeleton import JOINT_INDEX, NUM_JOINTS, forward_kinematics
 # the pelvis's children whose positions fix its rotation
 _PELVIS_CHILDREN = (JOINT_INDEX["left_hip"], JOINT_INDEX["right_hip"], JOINT_INDEX["spine1"])
 ROOT_AGREE_DEG = 15.0   # up to this far apart, the 6D root rotation is kept as it is
-ROOT_TRUST_DEG = 30.0   # from this far apart on, the position channel's rotation is taken
+ROOT_TRUST_DEG = 30.0   # from this far apart on, the position channel's rotation is taken...
+ROOT_COLLAPSED = 0.2    # ...if the shorter 6D column is this short (a unit rotation has 1)
+ROOT_HEALTHY = 0.4      # from this length on, the 6D is kept whatever the positions say
 
 STATE_SIZE = 336
 
@@ -123,13 +129,20 @@ def root_rotation_from_positions(state: torch.Tensor, offsets: torch.Tensor) -> 
 def reconcile_root_rotation(rotations: torch.Tensor, state: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
     """(..., F, 22, 3, 3) local rotations from the 6D channel -> the same with the root's
     rotation moved towards the position channel's (``root_rotation_from_positions``)
-    where the two disagree: kept up to ``ROOT_AGREE_DEG`` apart, taken whole from
-    ``ROOT_TRUST_DEG``, interpolated between (no jump where the disagreement grows).
-    A consistent state (e.g. from ``pose_state_from_motion``) is returned unchanged."""
+    where the root 6D has collapsed and the two disagree. The share taken is the product
+    of two ramps, so nothing jumps: by disagreement (none up to ``ROOT_AGREE_DEG``, all
+    from ``ROOT_TRUST_DEG``) and by collapse (the shorter raw 6D column: all at
+    ``ROOT_COLLAPSED``, none from ``ROOT_HEALTHY``). A consistent state (e.g. from
+    ``pose_state_from_motion``) and a healthy 6D are returned unchanged."""
     r6 = rotations[..., 0, :, :]
+    raw = state[..., LAYOUT.rotations.start:LAYOUT.rotations.start + 6]
+    shorter = torch.minimum(raw[..., :3].norm(dim=-1), raw[..., 3:].norm(dim=-1))[..., None]
+    collapsed = ((ROOT_HEALTHY - shorter) / (ROOT_HEALTHY - ROOT_COLLAPSED)).clamp(0.0, 1.0)
+    if not bool((collapsed > 0).any()):
+        return rotations
     delta = axis_angle_from_matrix(r6.transpose(-1, -2) @ root_rotation_from_positions(state, offsets))
     angle = torch.rad2deg(delta.norm(dim=-1, keepdim=True))
-    weight = ((angle - ROOT_AGREE_DEG) / (ROOT_TRUST_DEG - ROOT_AGREE_DEG)).clamp(0.0, 1.0)
+    weight = collapsed * ((angle - ROOT_AGREE_DEG) / (ROOT_TRUST_DEG - ROOT_AGREE_DEG)).clamp(0.0, 1.0)
     if not bool((weight > 0).any()):
         return rotations
     out = rotations.clone()
