@@ -271,7 +271,7 @@ def prepare_scene(request: GenerationRequest, models: InteractionModels) -> Prep
 
 
 def motions_from_states(states: torch.Tensor, scene: PreparedScene, fps: float = 30.0) -> tuple[Motion, ...]:
-    rot, root = motion_from_pose_state(states.double(), fps, torch.as_tensor(scene.skeleton.offsets, dtype=torch.float64))
+    rot, root = motion_from_pose_state(states.double(), fps, torch.tensor(scene.skeleton.offsets, dtype=torch.float64))
     out = []
     for i in range(states.shape[0]):
         canonical = Motion.from_matrices(rot[i].numpy(), root[i].numpy(), scene.skeleton, fps)
