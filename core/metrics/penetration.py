@@ -28,7 +28,7 @@ The exact query (``method``):
   flip from reporting 17 cm where the capsules allow 3 (seen on a synthetic sit
   approach), and the points it calls deepest are confirmed by the winding number (the
   cap alone still let it report 8 cm for approaches the winding number clears: on 400
-  synthetic sit approaches, 92% within 2 cm against 98% exact). So it can only miss a
+  synthetic sit approaches, 92% within 2 cm against 98% once confirmed). So it can only miss a
   point inside, never report one outside.
 """
 
