@@ -68,6 +68,26 @@ def _to_object(joints: np.ndarray, r_o: np.ndarray) -> np.ndarray:
     return (joints - r_o[:3, 3]) @ r_o[:3, :3]
 
 
+def _starts_in_object_frame(object_pose: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) R_o (object -> person canonical) -> (N, 2) each motion's start (the
+    origin of its person frame) on the floor of its object's frame."""
+    r_o = np.asarray(object_pose, dtype=np.float64)
+    return np.einsum("nji,nj->ni", r_o[:, :3, :3], -r_o[:, :3, 3])[:, :2]
+
+
+def _sector_counts(bearings_deg: np.ndarray) -> np.ndarray:
+    """Start bearings (degrees, 0 = the object's front) -> counts per 45-degree sector
+    centred on 0, 45, ..., 315."""
+    return np.histogram((np.asarray(bearings_deg) + 22.5) % 360, bins=8, range=(0, 360))[0]
+
+
+def _rings(canvas) -> None:
+    """Grey circles every metre out to 6 m around the object."""
+    t = np.linspace(0, 2 * np.pi, 200)
+    for r in (1, 2, 3, 4, 5, 6):
+        canvas.line(r * np.cos(t), r * np.sin(t), (225, 225, 225))
+
+
 def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int = 0, real_skate: float | None = None,
                 surface_sample: int = SURFACE_SEQUENCES) -> dict:
     from core.rollout.body import capsule_points
@@ -95,7 +115,7 @@ def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int =
         kinds[str(sh.object_kind[0])] = kinds.get(str(sh.object_kind[0]), 0) + len(sh)
         r_o = sh.object_pose.astype(np.float64)
         # start = the origin of the person frame; in the object frame:
-        start_obj = np.einsum("nji,nj->ni", r_o[:, :3, :3], -r_o[:, :3, 3])
+        start_obj = _starts_in_object_frame(r_o)
         start_d.append(np.linalg.norm(start_obj[:, :2], axis=-1))
         bearings.append(np.degrees(np.arctan2(start_obj[:, 0], start_obj[:, 1])))
         last_err.append(st.get("max_anchor_error_m", float("nan")))
@@ -122,7 +142,7 @@ def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int =
     surface = _surface_figures(surface_jobs, surface_sample, rng)
     start_d = np.concatenate(start_d) if start_d else np.zeros(0)
     bearings = np.concatenate(bearings) if bearings else np.zeros(0)
-    sectors = np.histogram((bearings + 22.5) % 360, bins=8, range=(0, 360))[0]
+    sectors = _sector_counts(bearings)
     real = real_walking_skate() if real_skate is None else real_skate
     pen = np.array(pen)
     still = np.array(still)
@@ -189,9 +209,7 @@ def plot_tree(shard_path: str | Path, out_png: str | Path, extent: float = 6.5) 
     sh = InteractionShard.load(p)
     spec = ObjectSpec.from_json(json.loads(p.with_suffix(".json").read_text())["object"])
     c = Canvas(700, 700, (-extent, extent), (-extent, extent))
-    for r in (1, 2, 3, 4, 5, 6):
-        t = np.linspace(0, 2 * np.pi, 200)
-        c.line(r * np.cos(t), r * np.sin(t), (225, 225, 225))
+    _rings(c)
     c.line([-extent, extent], [0, 0], (235, 235, 235))
     c.line([0, 0], [-extent, extent], (235, 235, 235))
     n = len(sh)
@@ -219,19 +237,17 @@ def plot_starts(root: str | Path, out_png: str | Path, extent: float = 6.5, most
 
     starts = []
     for p in _shard_files(Path(root)):
-        r_o = InteractionShard.load(p).object_pose.astype(np.float64)
-        starts.append(np.einsum("nji,nj->ni", r_o[:, :3, :3], -r_o[:, :3, 3])[:, :2])
+        with np.load(p) as shard:   # only the object poses, not the motions
+            starts.append(_starts_in_object_frame(shard["object_pose"]))
     xy = np.concatenate(starts) if starts else np.zeros((0, 2))
     c = Canvas(700, 700, (-extent, extent), (-extent, extent))
-    for r in (1, 2, 3, 4, 5, 6):
-        t = np.linspace(0, 2 * np.pi, 200)
-        c.line(r * np.cos(t), r * np.sin(t), (225, 225, 225))
+    _rings(c)
     bearing = np.arctan2(xy[:, 0], xy[:, 1]) % (2 * np.pi)
     pick = np.random.default_rng(seed).permutation(len(xy))[:most]
     for k in range(12):
         m = pick[(bearing[pick] / (2 * np.pi) * 12).astype(int) == k]
         c.dots(xy[m, 0], xy[m, 1], colour(k, 12), 1)
-    sectors = np.histogram((np.degrees(bearing) + 22.5) % 360, bins=8, range=(0, 360))[0]
+    sectors = _sector_counts(np.degrees(bearing))
     if sectors.max() > 0:
         radius = 6.0 * np.sqrt(sectors / sectors.max())
         rx, ry = [], []
