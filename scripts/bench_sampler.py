@@ -58,8 +58,7 @@ def main(argv=None) -> int:
     from core.commands.eval import make_scenes
 
     scenes = make_scenes(args.action, args.scenes, 0, args.data, models)
-    settings = EvalSettings(samples=10, steps=d.steps, alpha=d.guidance, cfg=d.cfg, scenes_per_batch=1,
-                            iterations=d.guidance_iterations)
+    settings = EvalSettings.from_defaults(d, samples=10, scenes_per_batch=1)
     fast = summary_row(evaluate_scenes(models.denoiser, models.field, scenes, args.action, settings))
     out["defaults_row"] = fast
     if not args.skip_paper:

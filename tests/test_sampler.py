@@ -37,6 +37,10 @@ class RootTargetGuidance:
         end = root_path_from_pose_state(states, 30.0)[:, -1, :2]
         return (end - torch.tensor([0.0, 2.0])).pow(2).sum(-1)
 
+    def score(self, states, conditions, prepared):
+        with torch.no_grad():
+            return self.objective(states, conditions, prepared)
+
 
 def _run(model, cond, seed=0, **kw):
     args = dict(plan=SamplingPlan.ddim(steps=5), guidance=None, cfg_scale=1.0, num_samples=3)

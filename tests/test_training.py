@@ -190,3 +190,18 @@ def test_tiny_evaluation_with_the_paper_metrics(weights_dir, tmp_path):
                           str(weights_dir), "--json"]) == 0
     rows = json.loads(buf.getvalue())["rows"]
     assert set(rows) == {"NIFTY (guided, best of N)", "guided, first candidate", "unguided (Cond. MDM)"}
+
+    # ranked with the contact penalty: the same candidates, and the field-alone pick is
+    # exactly the plain ranking's
+    ranked = evaluate_scenes(models.denoiser, models.field, scenes, "sit",
+                             EvalSettings(samples=3, steps=2, alpha=0.1, scenes_per_batch=1, contact_weight=1000.0))
+    assert [r.first for r in ranked] == [r.first for r in results]
+    assert [r.field_best for r in ranked] == [r.best for r in results]
+    assert all(r.field_best is None for r in results)
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert eval_main(["--action", "sit", "--scenes", "1", "--samples", "2", "--steps", "2", "--weights",
+                          str(weights_dir), "--contact-weight", "1000", "--no-unguided", "--json"]) == 0
+    out = json.loads(buf.getvalue())
+    assert out["settings"]["contact_weight"] == 1000.0
+    assert "guided, best of N by the field alone" in out["rows"]

@@ -11,8 +11,10 @@ frame), %D2O <= 2 cm and D2O p95 (last frame), %penetration <= 2 cm during the a
 (over the motions that reach the object), the final guidance score G, seconds per scene.
 
 Rows: guided best-of-N (NIFTY: the guidance the weights' defaults.json asks for -- the
-learned field, plus the nearest-anchor field's energy where ``anchor_weight`` > 0),
-guided first candidate, unguided (alpha 0, the same weights), and with ``--ablations``
+learned field, plus the nearest-anchor field's energy where ``anchor_weight`` > 0 --
+ranked by its G plus the contact penalty where ``contact_weight`` > 0), guided first
+candidate, the same candidates ranked by the field's G alone (where the contact penalty
+is on), unguided (alpha 0, the same weights), and with ``--ablations``
 the learned field alone (where the default adds the anchor term) and each field
 ablation found in the weights folder.
 """
@@ -50,6 +52,9 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterations", type=int, default=None, help="guidance steps per sampler step (x0 mode)")
     p.add_argument("--anchor-weight", type=float, default=None,
                    help="nearest-anchor field's energy added to the learned field's (default: the weights' defaults.json)")
+    p.add_argument("--contact-weight", type=float, default=None,
+                   help="ranking: penalty per m^2 of body-object gap in the last frame, 0 = the field's G alone "
+                        "(default: the weights' defaults.json)")
     p.add_argument("--ancestral", action="store_true")
     p.add_argument("--weights", type=Path, default=None)
     p.add_argument("--data", type=Path, default=None,
@@ -84,14 +89,11 @@ def _run(args: argparse.Namespace) -> int:
         torch.set_num_threads(args.threads)
     models = load_models(args.action, str(args.weights) if args.weights else None)
     folder = args.weights or (Path(__file__).resolve().parents[1] / "weights" / args.action)
-    d = models.defaults
-    settings = EvalSettings(
-        samples=args.samples, seed=args.seed, steps=args.steps or d.steps,
-        alpha=d.guidance if args.guidance is None else args.guidance, cfg=d.cfg if args.cfg is None else args.cfg,
-        gradient=args.gradient, ancestral=args.ancestral,
-        iterations=d.guidance_iterations if args.iterations is None else args.iterations,
-        anchor_weight=d.anchor_weight if args.anchor_weight is None else args.anchor_weight,
-    )
+    overrides = dict(steps=args.steps, alpha=args.guidance, cfg=args.cfg, iterations=args.iterations,
+                     anchor_weight=args.anchor_weight, contact_weight=args.contact_weight)
+    settings = EvalSettings.from_defaults(models.defaults, samples=args.samples, seed=args.seed, gradient=args.gradient,
+                                          ancestral=args.ancestral,
+                                          **{k: v for k, v in overrides.items() if v is not None})
     scenes = make_scenes(args.action, args.scenes, args.seed, args.data, models)
     log = None if args.json else (lambda m: print(m, file=sys.stderr))
     table = {}
@@ -101,6 +103,8 @@ def _run(args: argparse.Namespace) -> int:
     guided = evaluate_scenes(models.denoiser, models.field, scenes, args.action, settings, log, anchor_field)
     table["NIFTY (guided, best of N)"] = summary_row(guided, "best")
     table["guided, first candidate"] = summary_row(guided, "first")
+    if guided and guided[0].field_best is not None:
+        table["guided, best of N by the field alone"] = summary_row(guided, "field_best")
     if not args.no_unguided:
         unguided = evaluate_scenes(models.denoiser, models.field, scenes, args.action,
                                    EvalSettings(**{**asdict(settings), "alpha": 0.0, "samples": 1}), log)
@@ -128,10 +132,10 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def format_table(table: dict[str, dict]) -> str:
-    lines = [f"{'':34}" + "".join(f"{c:>28}" for c in COLUMNS)]
+    lines = [f"{'':40}" + "".join(f"{c:>28}" for c in COLUMNS)]
     for label, row in table.items():
         cells = "".join(f"{'-' if row[c] is None else f'{row[c]:.3f}':>28}" for c in COLUMNS)
-        lines.append(f"{label:34}" + cells)
+        lines.append(f"{label:40}" + cells)
     return "\n".join(lines)
 
 

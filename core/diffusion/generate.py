@@ -91,6 +91,13 @@ class SamplingDefaults:
     start_distance: float = DEFAULT_START_DISTANCE_M   # default start, metres in front of the object
     guidance_iterations: int = 3   # gradient steps on x0 per sampler step
     anchor_weight: float = 0.0     # nearest-anchor field's energy added to the learned field's (core.guidance)
+    contact_weight: float = 0.0    # ranking: penalty per m^2 of body-object gap in the last frame (core.guidance.contact)
+    contact_tolerance: float = 0.01  # ranking: a gap this small (m) counts as touching
+
+    def contact(self):
+        from core.guidance.contact import ContactConfig
+
+        return ContactConfig(self.contact_weight, self.contact_tolerance)
 
 
 MEDOID_SAMPLE = 2000  # first poses compared pairwise for the default start pose
@@ -148,7 +155,8 @@ class InteractionModels:
         """The guidance object these weights ask for (``core.guidance.interaction_guidance``)."""
         from core.guidance import interaction_guidance
 
-        return interaction_guidance(self.field, config, self.anchor_field, self.defaults.anchor_weight)
+        return interaction_guidance(self.field, config, self.anchor_field, self.defaults.anchor_weight,
+                                    contact=self.defaults.contact())
 
 
 @functools.lru_cache(maxsize=4)

@@ -15,7 +15,8 @@ Per step, with x_t the current noisy motions (normalised):
     x_s      = plan.step(x0_tilde, x_t, t, s, noise)            ancestral / DDIM
 
 The gradient is taken on x0_hat ("x0") or, as in the paper, through the denoiser with
-respect to x_t ("input"). The candidates are ranked by G of their final motion.
+respect to x_t ("input"). The candidates are ranked by the guidance's score of their final
+motion (G, plus a contact penalty where the guidance adds one: ``core.guidance``).
 """
 
 from __future__ import annotations
@@ -44,8 +45,9 @@ class SamplerStep:
 
 @dataclass(frozen=True)
 class SampleResult:
-    """states: (N, F, 336) pose states (not normalised); scores: (N,) final G (zeros
-    without guidance); best: index of the lowest score."""
+    """states: (N, F, 336) pose states (not normalised); scores: (N,) the guidance's
+    final score (G, plus any contact penalty; zeros without guidance); best: index of the
+    lowest score."""
 
     states: torch.Tensor
     scores: torch.Tensor
@@ -152,12 +154,14 @@ def sample_guided_steps(
             # the first pose is known (the start pose condition): keep it (inpainting)
             return torch.cat([start.to(out.dtype), out[:, 1:]], dim=1)
 
-        def objective(x0: torch.Tensor) -> torch.Tensor:
+        def with_start(x0: torch.Tensor) -> torch.Tensor:
             # scored with the known first pose in place: the loop puts it back after every
             # step, so a gradient on frame 0 would be undone (and, through the integrated
             # root path, move the whole motion)
-            x0 = torch.cat([start.to(x0.dtype), x0[:, 1:]], dim=1)
-            return guidance.objective(model.denormalize(x0), cond, prepared)
+            return model.denormalize(torch.cat([start.to(x0.dtype), x0[:, 1:]], dim=1))
+
+        def objective(x0: torch.Tensor) -> torch.Tensor:
+            return guidance.objective(with_start(x0), cond, prepared)
 
         shape = (num_samples, cfg.frames, cfg.state_size)
         x = torch.randn(shape, generator=generator)
@@ -188,7 +192,7 @@ def sample_guided_steps(
         states = model.denormalize(x.detach())
         if guidance is not None:
             with torch.no_grad():
-                scores = objective(x.detach())
+                scores = guidance.score(with_start(x.detach()), cond, prepared)
             _check_finite(scores, "the candidates' scores", 0)
         else:
             scores = torch.zeros(num_samples)

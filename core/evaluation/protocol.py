@@ -33,17 +33,30 @@ class EvalSettings:
     scenes_per_batch: int = 10   # sampled together (memory)
     penetration_method: str = "pseudonormal"
     anchor_weight: float = 0.0   # nearest-anchor field's energy added to the field's (needs anchor_field)
+    contact_weight: float = 0.0  # ranking's contact penalty (core.guidance.contact; 0: the field's G alone)
+    contact_tolerance: float = 0.01
+
+    @classmethod
+    def from_defaults(cls, defaults, **overrides) -> "EvalSettings":
+        """The settings a weights folder's ``SamplingDefaults`` ask for, with overrides."""
+        base = dict(steps=defaults.steps, alpha=defaults.guidance, cfg=defaults.cfg,
+                    iterations=defaults.guidance_iterations, anchor_weight=defaults.anchor_weight,
+                    contact_weight=defaults.contact_weight, contact_tolerance=defaults.contact_tolerance)
+        return cls(**{**base, **overrides})
 
 
 @dataclass(frozen=True)
 class SceneResult:
-    """Metrics of the kept candidate(s) of one scene; seconds = its share of sampling."""
+    """Metrics of the kept candidate(s) of one scene; seconds = its share of sampling;
+    field_best: where the ranking adds the contact penalty, the candidate the field's G
+    alone would have kept (None otherwise)."""
 
     best: dict
     first: dict
     score_best: float
     score_first: float
     seconds: float
+    field_best: dict | None = None
 
 
 def motion_in_object_frame(states: torch.Tensor, object_pose: np.ndarray, offsets: np.ndarray, fps: float = 30.0):
@@ -77,12 +90,14 @@ def evaluate_scenes(denoiser, field, scenes: list[TestScene], action: str, setti
     from core.diffusion.conditions import Conditions
     from core.diffusion.sampler import sample_guided
     from core.diffusion.schedule import SamplingPlan
-    from core.guidance import GuidanceConfig, interaction_guidance
+    from core.guidance import ContactConfig, ContactRanked, GuidanceConfig, interaction_guidance
 
     plan = SamplingPlan.ancestral() if settings.ancestral else SamplingPlan.ddim(steps=settings.steps)
     guidance = interaction_guidance(field, GuidanceConfig(alpha=settings.alpha, gradient=settings.gradient,
                                                           iterations=settings.iterations),
-                                    anchor_field, settings.anchor_weight)
+                                    anchor_field, settings.anchor_weight,
+                                    contact=ContactConfig(settings.contact_weight, settings.contact_tolerance))
+    ranked = isinstance(guidance, ContactRanked) and settings.alpha > 0
     n = settings.samples
     out = []
     for b, start in enumerate(range(0, len(scenes), settings.scenes_per_batch)):
@@ -94,18 +109,29 @@ def evaluate_scenes(denoiser, field, scenes: list[TestScene], action: str, setti
                             torch.Generator().manual_seed(settings.seed * 1_000_003 + b))
         seconds = (time.perf_counter() - t0) / len(batch)
         scores = res.scores.reshape(len(batch), n)
+        field_scores = None
+        if ranked:  # the same candidates as the field's G alone would rank them
+            field_scores = guidance.guidance.score(res.states, cond, guidance.prepare(cond)).reshape(len(batch), n)
         for i, scene in enumerate(batch):
+            computed = {}
+
+            def metrics_of(c: int) -> dict:
+                if c not in computed:
+                    computed[c] = _metrics(res.states[i * n + c], scene, action, settings)
+                return computed[c]
+
             best = int(scores[i].argmin())
-            first = _metrics(res.states[i * n], scene, action, settings)
-            kept = first if best == 0 else _metrics(res.states[i * n + best], scene, action, settings)
-            out.append(SceneResult(kept, first, float(scores[i, best]), float(scores[i, 0]), seconds))
+            field_best = None if field_scores is None else metrics_of(int(field_scores[i].argmin()))
+            out.append(SceneResult(metrics_of(best), metrics_of(0), float(scores[i, best]), float(scores[i, 0]),
+                                   seconds, field_best))
         if log:
             log(f"  {start + len(batch)}/{len(scenes)} scenes")
     return out
 
 
 def summary_row(results: list[SceneResult], which: str = "best") -> dict:
-    """The paper's columns over the scenes for the kept ("best") or "first" candidate."""
+    """The paper's columns over the scenes for the kept ("best"), the "first" or the
+    field-alone ("field_best") candidate."""
     from core.metrics.evaluate import MotionMetrics, summarize
 
     metrics = []
@@ -115,6 +141,8 @@ def summary_row(results: list[SceneResult], which: str = "best") -> dict:
         metrics.append(MotionMetrics(**d))
     s = summarize(metrics)
     row = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in asdict(s).items()}
-    row["G"] = float(np.mean([r.score_best if which == "best" else r.score_first for r in results]))
+    # the ranking score of the kept candidate (G, plus the contact penalty where ranked so)
+    row["G"] = None if which == "field_best" else float(np.mean([r.score_best if which == "best" else r.score_first
+                                                                 for r in results]))
     row["seconds_per_scene"] = float(np.mean([r.seconds for r in results]))
     return row

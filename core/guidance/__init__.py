@@ -7,7 +7,8 @@ candidate (lower is better). The sampler applies it at every step as
 
 where the gradient is taken either directly with respect to x0_hat (``"x0"``, cheap:
 no back-propagation through the denoiser) or through the denoiser with respect to the
-noisy input x_t (``"input"``, the paper). The final G ranks the candidates (best of N).
+noisy input x_t (``"input"``, the paper). The final score ranks the candidates (best of
+N): G itself, plus, where the weights ask for it, a contact penalty (``contact.py``).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import torch
 
 from core.diffusion.conditions import Conditions
 from core.field.pose import simplified_last_pose, to_object_frame
+from core.guidance.contact import ContactConfig, ContactRanked
 
 GRADIENT_MODES = ("x0", "input")
 STEP_RULES = ("polyak", "fixed")
@@ -64,6 +66,9 @@ class Guidance(Protocol):
     def objective(self, states: torch.Tensor, conditions: Conditions, prepared: object) -> torch.Tensor:
         """(B, F, 336) pose states (not normalised) -> (B,) G, differentiable."""
 
+    def score(self, states: torch.Tensor, conditions: Conditions, prepared: object) -> torch.Tensor:
+        """(B, F, 336) final pose states -> (B,) what ranks the candidates (no gradient)."""
+
 
 class FieldGuidance:
     """G = ||F(last pose)||^2 for an interaction field F (``core.field.model``)."""
@@ -82,6 +87,10 @@ class FieldGuidance:
         pose = simplified_last_pose(states, conditions.offsets.to(states.dtype), self.fps, markers)
         pose = to_object_frame(pose, conditions.object_pose.to(states.dtype))
         return self.field.energy(pose, conditions.object_points, object_token=prepared)
+
+    def score(self, states: torch.Tensor, conditions: Conditions, prepared: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            return self.objective(states, conditions, prepared)
 
 
 class SumGuidance:
@@ -104,20 +113,25 @@ class SumGuidance:
         return sum(w * p.objective(states, conditions, prep)
                    for w, p, prep in zip(self.weights, self.parts, prepared))
 
+    def score(self, states: torch.Tensor, conditions: Conditions, prepared: tuple) -> torch.Tensor:
+        return sum(w * p.score(states, conditions, prep)
+                   for w, p, prep in zip(self.weights, self.parts, prepared))
+
 
 def interaction_guidance(field, config: GuidanceConfig, anchor_field=None, anchor_weight: float = 0.0,
-                         fps: float = 30.0):
+                         fps: float = 30.0, contact: ContactConfig = ContactConfig()):
     """The guidance a weights folder asks for: its learned field's energy, plus
     ``anchor_weight`` times the nearest-anchor field's when that weight is > 0 (an
     experiment, off in the shipped defaults: on seats it has not seen, the learned
     field's zero sits a few cm off the seat and its energy alone ranks the candidates
     no better than the first one; the distance to the nearest real anchor pose was
-    meant to correct that -- on 100 held-out sit scenes it did not, see the model card)."""
+    meant to correct that -- on 100 held-out sit scenes it did not, see the model card);
+    ranked with the contact penalty where ``contact.weight`` > 0 (``contact.py``)."""
     if anchor_weight < 0:
         raise ValueError(f"the anchor weight must be >= 0, got {anchor_weight}")
-    learned = FieldGuidance(field, config, fps)
-    if anchor_weight == 0:
-        return learned
-    if anchor_field is None:
-        raise ValueError("an anchor weight > 0 needs the nearest-anchor field")
-    return SumGuidance([learned, FieldGuidance(anchor_field, config, fps)], [1.0, anchor_weight], config)
+    guidance = FieldGuidance(field, config, fps)
+    if anchor_weight > 0:
+        if anchor_field is None:
+            raise ValueError("an anchor weight > 0 needs the nearest-anchor field")
+        guidance = SumGuidance([guidance, FieldGuidance(anchor_field, config, fps)], [1.0, anchor_weight], config)
+    return ContactRanked(guidance, contact, fps) if contact.weight > 0 else guidance

@@ -1,0 +1,109 @@
+"""Contact in the candidates' ranking: does the body in the last frame touch the object?
+
+Best of N by the field's energy alone does not pick sitting candidates well: on 60
+held-out seats, 10 candidates each, the lowest-energy candidate reached the seat (body
+surface within 2 cm of it in the last frame) in 78% of the scenes, the first candidate
+in 82%, while 98% of the scenes had a candidate that did. The candidates that miss
+hover 2-7 cm (median 4 cm) above or beside the seat; the energy sums every pose point's
+offset, and the candidates differ more in their arms, feet and heading than in those
+last centimetres. The field learned the seat's height to about +-3.5 cm from 62 anchors
+(``core.field.markers``), so it cannot be asked to make the distinction itself.
+
+So the ranking adds what the sampler can measure exactly: the gap between the body
+surface (the shipped template, fitted to the skeleton, skinned in the last frame of the
+recovered motion -- what the user gets) and the object's surface points. A candidate
+whose gap is over ``tolerance`` is penalised by ``weight * (gap - tolerance)^2``; among
+candidates that touch, the field's energy decides. Ranking only: the penalty has no
+gradient in the sampler (the whole body surface against 5000 object points at every
+guidance step would cost more than the sampler does).
+
+The whole surface, because the cheap stand-in does not do: the gap of the body-surface
+markers (``core.field.markers``: pelvis, thighs and hands only) correlates with the
+true gap by only 0.4 on those candidates -- seated bodies touch with the buttocks and
+the backs of the thighs, skinned to several bones, which carry no marker.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.spatial
+import torch
+
+from core.diffusion.conditions import Conditions
+from core.field.pose import to_object_frame
+
+
+@dataclass(frozen=True)
+class ContactConfig:
+    """weight: the penalty per squared metre of gap beyond ``tolerance`` (0: off); with
+    the default, a candidate 3 cm off the object scores 0.4 worse, against field energies
+    of 0.01-0.1 between candidates that touch. tolerance: a gap this small counts as
+    touching (metres; the object's surface points lie 1-2 cm apart)."""
+
+    weight: float = 0.0
+    tolerance: float = 0.01
+
+    def __post_init__(self):
+        if not (np.isfinite(self.weight) and self.weight >= 0):
+            raise ValueError(f"the contact weight must be >= 0, got {self.weight}")
+        if not (np.isfinite(self.tolerance) and self.tolerance >= 0):
+            raise ValueError(f"the contact tolerance must be >= 0 m, got {self.tolerance}")
+
+
+def last_frame_gaps(states: torch.Tensor, conditions: Conditions, fps: float = 30.0) -> np.ndarray:
+    """(B, F, 336) pose states (not normalised) -> (B,) metres from the body surface in
+    the last frame to the nearest of the object's points (0 where they touch exactly).
+
+    The motion is recovered as the sampler's output is (``motion_from_pose_state`` with
+    the skeleton: the root rotation reconciled), the body is the default template fitted
+    to each candidate's skeleton (``conditions.offsets``)."""
+    from core.body.skinning import skin
+    from core.body.template import DEFAULT_SHAPE, load_body_shape
+    from core.motion.pose_state import motion_from_pose_state
+    from core.skeleton import Skeleton
+
+    with torch.no_grad():
+        offsets = conditions.offsets.double()
+        rot, root = motion_from_pose_state(states.double(), fps, offsets)
+        gaps = np.empty(states.shape[0])
+        for i in range(states.shape[0]):
+            body = load_body_shape(DEFAULT_SHAPE, Skeleton(offsets[i].numpy().copy()))
+            vertices, _ = skin(*body.tensors, rot[i, -1], root[i, -1])
+            in_object = to_object_frame(vertices[None], conditions.object_pose[i:i + 1].double())[0]
+            tree = scipy.spatial.cKDTree(conditions.object_points[i].double().numpy())
+            gaps[i] = tree.query(in_object.numpy(), k=1)[0].min()
+    return gaps
+
+
+def contact_penalty(gaps: np.ndarray, config: ContactConfig) -> np.ndarray:
+    """(B,) gaps (m) -> (B,) ``weight * max(0, gap - tolerance)^2``."""
+    return config.weight * np.maximum(np.asarray(gaps, dtype=np.float64) - config.tolerance, 0.0) ** 2
+
+
+class ContactRanked:
+    """A guidance whose descent is ``guidance``'s and whose ranking score adds the
+    contact penalty (see the module docstring). ``config`` is the inner guidance's."""
+
+    def __init__(self, guidance, contact: ContactConfig, fps: float = 30.0):
+        self.guidance = guidance
+        self.contact = contact
+        self.fps = fps
+
+    @property
+    def config(self):
+        return self.guidance.config
+
+    def prepare(self, conditions: Conditions):
+        return self.guidance.prepare(conditions)
+
+    def objective(self, states: torch.Tensor, conditions: Conditions, prepared) -> torch.Tensor:
+        return self.guidance.objective(states, conditions, prepared)
+
+    def score(self, states: torch.Tensor, conditions: Conditions, prepared) -> torch.Tensor:
+        field = self.guidance.score(states, conditions, prepared)
+        if self.contact.weight == 0:
+            return field
+        penalty = contact_penalty(last_frame_gaps(states, conditions, self.fps), self.contact)
+        return field + torch.as_tensor(penalty, dtype=field.dtype)
