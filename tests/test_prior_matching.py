@@ -26,7 +26,7 @@ def _history(clip, frame, offsets=None):
     m = clip.motion
     rot = torch.from_numpy(m.rotation_matrices()[frame:frame + 2]).float()[None]
     root = torch.from_numpy(m.root_translation[frame:frame + 2]).float()[None]
-    off = torch.from_numpy(m.skeleton.offsets if offsets is None else offsets).float()
+    off = torch.tensor(m.skeleton.offsets if offsets is None else offsets, dtype=torch.float32)
     return PoseHistory(rot, root, off)
 
 
