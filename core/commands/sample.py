@@ -6,7 +6,8 @@
 
 The mesh file's coordinates are the world (metres, Z up). The .npz is the shared motion
 format (``core.motion.save_motion_npz``) of the best candidate, plus ``scores`` (N,)
-every candidate's final guidance score, ``best`` its index, ``candidate_joints``
+every candidate's final ranking score (the guidance's: G plus the contact penalty
+where the weights ask for it), ``best`` the kept one's index, ``candidate_joints``
 (N, F, 22, 3) all candidates' world joint positions and ``fronts`` (N,) the object
 front each candidate assumed.
 """
