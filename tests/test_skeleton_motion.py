@@ -103,7 +103,7 @@ def test_pose_state_round_trip():
 
 def test_a_consistent_state_keeps_its_root_rotation():
     m, _ = canonicalize(random_motion(150, seed=3))
-    offsets = torch.from_numpy(m.skeleton.offsets)
+    offsets = torch.tensor(m.skeleton.offsets)
     state = pose_state_from_motion(torch.from_numpy(m.rotation_matrices()), torch.from_numpy(m.root_translation), offsets, m.fps)
     np.testing.assert_allclose(root_rotation_from_positions(state, offsets).numpy(), m.rotation_matrices()[:, 0], atol=1e-9)
     plain, _ = motion_from_pose_state(state, m.fps)
@@ -115,7 +115,7 @@ def test_a_collapsed_root_6d_is_recovered_from_the_positions():
     """A denoiser unsure of the heading shrinks the root's 6D; where its columns lose their
     horizontal part, Gram-Schmidt tips the body over. The position channel still knows."""
     m, _ = canonicalize(random_motion(60, seed=4))
-    offsets = torch.from_numpy(m.skeleton.offsets)
+    offsets = torch.tensor(m.skeleton.offsets)
     state = pose_state_from_motion(torch.from_numpy(m.rotation_matrices()), torch.from_numpy(m.root_translation), offsets, m.fps)
     bad = state.clone()
     root6 = bad[20:24, LAYOUT.rotations][:, :6]
@@ -136,7 +136,7 @@ def test_a_healthy_root_6d_is_kept_where_the_positions_disagree():
     from core.rotations import sixd_from_matrix
 
     m, _ = canonicalize(random_motion(30, seed=5))
-    offsets = torch.from_numpy(m.skeleton.offsets)
+    offsets = torch.tensor(m.skeleton.offsets)
     state = pose_state_from_motion(torch.from_numpy(m.rotation_matrices()), torch.from_numpy(m.root_translation), offsets, m.fps)
     turned = torch.from_numpy(matrix_from_axis_angle(np.array([0.0, 0.0, np.radians(40.0)]))) @ state.new_tensor(m.rotation_matrices()[-1, 0])
     guided = state.clone()
