@@ -61,16 +61,20 @@ def last_frame_gaps(states: torch.Tensor, conditions: Conditions, fps: float = 3
     to each candidate's skeleton (``conditions.offsets``)."""
     from core.body.skinning import skin
     from core.body.template import DEFAULT_SHAPE, load_body_shape
-    from core.motion.pose_state import motion_from_pose_state
+    from core.motion.pose_state import motion_from_pose_state, root_path_from_pose_state
     from core.skeleton import Skeleton
 
     with torch.no_grad():
         offsets = conditions.offsets.double()
-        rot, root = motion_from_pose_state(states.double(), fps, offsets)
+        states = states.double()
+        # rotations are recovered frame by frame: the last frame's alone; the root path
+        # integrates every frame's velocity
+        rot = motion_from_pose_state(states[:, -1:], fps, offsets)[0][:, 0]
+        root = root_path_from_pose_state(states, fps)[:, -1]
         gaps = np.empty(states.shape[0])
         for i in range(states.shape[0]):
             body = load_body_shape(DEFAULT_SHAPE, Skeleton(offsets[i].numpy().copy()))
-            vertices, _ = skin(*body.tensors, rot[i, -1], root[i, -1])
+            vertices, _ = skin(*body.tensors, rot[i], root[i])
             in_object = to_object_frame(vertices[None], conditions.object_pose[i:i + 1].double())[0]
             tree = scipy.spatial.cKDTree(conditions.object_points[i].double().numpy())
             gaps[i] = tree.query(in_object.numpy(), k=1)[0].min()
