@@ -22,7 +22,7 @@ Examples::
     python build.py                       # this machine's platform -> dist/nifty-0.1.0-linux_x64.zip
     python build.py --platform linux-x64 --platform windows-x64 --platform macos-arm64
     python build.py --no-wheels           # quick: code, weights and body only
-    python build.py --blender-ext /path/to/blender/4.5/scripts/addons_core/bl_pkg/cli/blender_ext.py
+    python build.py --blender-ext /path/to/blender/4.5/tools/addons_core/bl_pkg/cli/blender_ext.py
 """
 
 from __future__ import annotations
@@ -81,12 +81,12 @@ def find_blender_ext(explicit: str | None) -> Path:
     if spec is not None and spec.submodule_search_locations:
         roots += [Path(p) for p in spec.submodule_search_locations]
     for root in roots:
-        for path in sorted(root.glob("*/scripts/addons_core/bl_pkg/cli/blender_ext.py")):
+        for path in sorted(root.glob("*/tools/addons_core/bl_pkg/cli/blender_ext.py")):
             return path
     raise SystemExit(
         "build.py: cannot find Blender's extension tool (bl_pkg/cli/blender_ext.py). Install the bpy wheel "
         "(pip install bpy==4.5.*) or pass --blender-ext PATH (it lives in Blender's "
-        "<version>/scripts/addons_core/bl_pkg/cli/).")
+        "<version>/tools/addons_core/bl_pkg/cli/).")
 
 
 _IMPORT_FROM = re.compile(r"^(\s*)from core((?:\.\w+)*) import ", re.M)

@@ -63,7 +63,7 @@ case "${1:-}" in
         # 2. the same through the add-on in Blender (headless): the demo scene, Generate
         #    Sit / Generate Lift -> out/demo/demo_scene.blend, blender_{sit,lift}.png (frames)
         #    and blender_{sit,lift}_preview.png (the viewport preview of the candidates)
-        exec .venv/bin/python scripts/demo_blender.py "$@"
+        exec .venv/bin/python tools/demo_blender.py "$@"
         ;;
     test)
         setup
@@ -76,7 +76,7 @@ case "${1:-}" in
     smoke-bpy5)
         setup_bpy5
         shift
-        exec .venv-bpy5/bin/python scripts/bpy5_smoke.py "$@"
+        exec .venv-bpy5/bin/python tools/bpy5_smoke.py "$@"
         ;;
     *)
         echo "usage: ./nifty.sh demo|test|smoke-bpy5 [args...]" >&2

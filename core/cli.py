@@ -23,7 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m core", description="NIFTY for Blender: the core pipeline.")
     sub = parser.add_subparsers(dest="command", metavar="command")
     for name in COMMAND_MODULES:
-        module_name = "core.metrics.cli" if name == "metrics" else f"core.commands.{name}"
+        module_name = "core.commands.metrics" if name == "metrics" else f"core.commands.{name}"
         if importlib.util.find_spec(module_name) is None:
             continue  # a stage that has not landed in this build
         module = importlib.import_module(module_name)

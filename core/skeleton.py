@@ -42,7 +42,7 @@ FOOT_JOINTS = (JOINT_INDEX["left_ankle"], JOINT_INDEX["right_ankle"],
 
 # Unit directions of each bone in the rest T-pose (child minus parent), the mean over
 # the CMU subjects after conversion to our axes, made left-right symmetric
-# (scripts/compute_template_skeleton.py prints these). Used to build a skeleton from bone
+# (tools/compute_template_skeleton.py prints these). Used to build a skeleton from bone
 # lengths alone (a user's character, a body-shape condition).
 _TEMPLATE_OFFSETS_M = np.array(
     [

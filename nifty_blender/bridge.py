@@ -376,7 +376,7 @@ def gather_inputs(context, settings, action: str, *, target=None, armature=None,
         raise input_error("no character: add one (NIFTY panel > Add NIFTY Character) or pick an armature")
     char = character(armature, getattr(settings, "bone_map", "AUTO"))
     vertices, faces = mesh_world_arrays(target, context.evaluated_depsgraph_get())
-    core("diffusion.generate").check_mesh(vertices, faces)
+    core("generate").check_mesh(vertices, faces)
     if getattr(settings, "start_mode", "CHARACTER") == "EMPTY":
         if settings.start_empty is None:
             raise input_error("Start is set to an Empty but none is picked: pick one or set Start to Character")
@@ -445,7 +445,7 @@ class GenerationJob:
         if self.generator != "nifty":
             raise input_error(f"{GENERATOR_ENV}={self.generator!r} is not a generator (use 'nifty')")
         configure_torch(i.device, i.threads)
-        gen = core("diffusion.generate")
+        gen = core("generate")
         request = gen.GenerationRequest(
             action=i.action, vertices=i.vertices, faces=i.faces, start_xy=tuple(i.start_xy),
             facing_deg=float(i.facing_deg), bone_lengths=tuple(float(x) for x in i.bone_lengths),
@@ -601,8 +601,8 @@ class _Step:
 
 @functools.lru_cache(maxsize=8)
 def _load_clip(path: str):
-    cmu = core("io.cmu")
-    folder = core("io.mocap_dataset").default_mocap_dir()
+    cmu = core("factory.mocap.cmu")
+    folder = core("factory.mocap.dataset").default_mocap_dir()
     if folder is None:
         raise input_error("the mocap stand-in needs ../shared/mocap/cmu (or NIFTY_MOCAP_DIR)")
     name = os.path.basename(path)[:-4]
@@ -611,7 +611,7 @@ def _load_clip(path: str):
 
 
 def _lift_clips() -> tuple[str, ...]:
-    folder = core("io.mocap_dataset").default_mocap_dir()
+    folder = core("factory.mocap.dataset").default_mocap_dir()
     if folder is None:
         return ()
     return tuple(sorted(f"lift/{n}" for n in os.listdir(os.path.join(folder, "lift")) if n.endswith(".bvh")))[:3]
@@ -652,7 +652,7 @@ def _mocap_standin_steps(i: Inputs):
     lo, hi = i.vertices.min(0), i.vertices.max(0)
     centre = (lo[:2] + hi[:2]) / 2
     to_start = np.asarray(i.start_xy) - centre
-    if np.linalg.norm(to_start) > core("diffusion.generate").MAX_START_DISTANCE_M:
+    if np.linalg.norm(to_start) > core("generate").MAX_START_DISTANCE_M:
         raise input_error(f"the character starts {np.linalg.norm(to_start):.1f} m from the object; "
                           "move it within 5 m")
     if i.front != "auto":

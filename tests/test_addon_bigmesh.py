@@ -11,7 +11,7 @@ The mesh triangles the bridge makes are checked against Blender's own loop trian
 small meshes (triangles, quads with a concave one, mixed, n-gons, a modifier).
 
 Generation uses the TEST STAND-IN generator (NIFTY_GENERATOR=mocap-standin, set by
-test_addon_helpers), as in test_addon.py; scripts/bench_addon.py times the real model.
+test_addon_helpers), as in test_addon.py; tools/bench_addon.py times the real model.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from test_addon_helpers import REPO, add_chair, bpy, bpy_exit_guard, fresh_scene, scene_dump, world_heads  # noqa: F401
 
-sys.path.insert(0, str(REPO / "scripts"))
+sys.path.insert(0, str(REPO / "tools"))
 from bench_addon import add_big_box, peak_rss_mb, reset_peak_rss  # noqa: E402
 
 SHARED_CMU = REPO.parent / "shared" / "mocap" / "cmu"
@@ -86,7 +86,7 @@ def test_mesh_triangles_match_blenders_loop_triangles():
 
 
 def test_two_million_face_target(capsys):
-    from core.diffusion.standin_data import sample_mesh_points
+    from core.objects.point_cloud import sample_surface_points
     from nifty_blender import bridge
 
     fresh_scene()
@@ -124,7 +124,7 @@ def test_two_million_face_target(capsys):
 
     # The generator's point sampling on it (what it does with the mesh: per front).
     t = time.perf_counter()
-    points = sample_mesh_points(inputs.vertices, inputs.faces, 1024, 0)
+    points = sample_surface_points(inputs.vertices, inputs.faces, 1024, seed=0)
     sample_s = time.perf_counter() - t
     assert points.shape == (1024, 3)
     assert np.all(points >= lo - 1e-4) and np.all(points <= hi + 1e-4)

@@ -346,7 +346,7 @@ def test_planted_detection_has_hysteresis():
 
 
 def test_pin_feet_stops_the_sliding_and_keeps_the_last_frame():
-    from core.metrics.foot_skate import foot_skating
+    from core.factory.metrics.foot_skate import foot_skating
     from nifty_blender import foot_cleanup as fc
 
     joints = synthetic_walk()
@@ -376,7 +376,7 @@ def test_pin_feet_rotations_agree_with_forward_kinematics():
     """On a real CMU clip with artificial sliding (the root shaken back and forth), the
     new thigh and shin rotations put the knee and ankle where the IK says."""
     from core.io import cmu
-    from core.io.mocap_dataset import default_mocap_dir
+    from core.factory.mocap.dataset import default_mocap_dir
     from nifty_blender import foot_cleanup as fc
 
     info = cmu.ClipInfo("sit/13_01.bvh", "13_01", "13", "sit", "")

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.anchors.fit import MAX_SEAT_SETTLE_M, settle_seat_on_body
-from core.anchors.objects import ObjectSpec
+from core.factory.anchors.fit import MAX_SEAT_SETTLE_M, settle_seat_on_body
+from core.factory.anchors.objects import ObjectSpec
 
 SEAT = ObjectSpec("stool", {"seat_height": 0.45, "seat_width": 0.5, "seat_depth": 0.4, "seat_thickness": 0.04, "leg": 0.04})
 
@@ -31,8 +31,8 @@ def test_the_seat_moves_to_the_lowest_body_point_over_it():
 
 
 def test_fitted_cmu_seats_touch_the_body_surface(cmu_dataset):
-    from core.anchors.anchor import anchors_from_list
-    from core.metrics.evaluate import compute_metrics
+    from core.factory.anchors.anchor import anchors_from_list
+    from core.factory.metrics.evaluate import compute_metrics
     from core.motion.motion import Motion
     from core.skeleton import Skeleton
 

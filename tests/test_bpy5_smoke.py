@@ -1,4 +1,4 @@
-"""The add-on on the bpy 5.0 wheel: scripts/bpy5_smoke.py (register, unregister,
+"""The add-on on the bpy 5.0 wheel: tools/bpy5_smoke.py (register, unregister,
 register; Add NIFTY Character; a library chair; Generate Sit keyed as a slotted Action,
 read through the 5.0 API; the character's own animation untouched; Push to NLA), run in
 its own venv, .venv-bpy5/ (``./nifty.sh smoke-bpy5`` makes it; ``./nifty.sh test`` does
@@ -15,7 +15,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 BPY5_PYTHON = REPO / ".venv-bpy5" / "bin" / "python"
-SCRIPT = REPO / "scripts" / "bpy5_smoke.py"
+SCRIPT = REPO / "tools" / "bpy5_smoke.py"
 
 
 @pytest.mark.skipif(not BPY5_PYTHON.exists(),

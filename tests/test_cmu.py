@@ -6,7 +6,7 @@ import torch
 
 from core.errors import MocapError
 from core.io.bvh import read_bvh
-from core.io.cmu import ClipInfo, cmu_joint_positions, load_cmu_clip, motion_from_cmu_bvh, read_manifest
+from core.factory.mocap.cmu import ClipInfo, cmu_joint_positions, load_cmu_clip, motion_from_cmu_bvh, read_manifest
 from core.motion import Motion
 from core.motion.canonical import canonicalize
 from core.motion.pose_state import motion_from_pose_state, pose_state_from_motion
@@ -28,7 +28,7 @@ def test_whole_set_loads(cmu_dataset):
 
 
 def test_cache_reloads_identically(cmu_dir, cmu_dataset, tmp_path):
-    from core.io.mocap_dataset import load_mocap_dataset
+    from core.factory.mocap.dataset import load_mocap_dataset
     from tests.conftest import _cache_dir
 
     again = load_mocap_dataset(cmu_dir, _cache_dir())
@@ -37,7 +37,7 @@ def test_cache_reloads_identically(cmu_dir, cmu_dataset, tmp_path):
 
 
 def test_cache_rebuilds_when_sources_change(tmp_path, cmu_dir):
-    from core.io.mocap_dataset import load_mocap_dataset
+    from core.factory.mocap.dataset import load_mocap_dataset
 
     src = tmp_path / "mocap" / "sit"
     src.mkdir(parents=True)

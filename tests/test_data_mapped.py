@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import torch
 
-from core.data.mapped import map_npz_member, open_dataset_dir
-from core.data.shard import load_dataset_dir
-from core.diffusion.training import TrainConfig, train_denoiser
+from core.factory.data.mapped import map_npz_member, open_dataset_dir
+from core.factory.data.shard import load_dataset_dir
+from core.factory.training.denoiser import TrainConfig, train_denoiser
 from core.errors import MotionFormatError
-from core.field.training import distinct_poses, valid_poses
+from core.factory.training.field import distinct_poses, valid_poses
 
 from test_diffusion_helpers import tiny_config, tiny_shard
 

@@ -41,7 +41,7 @@ def _png_size(path: Path) -> tuple[int, int]:
 
 
 def test_blender_demo_scene_through_the_addon(tmp_path):
-    """The main job's Blender half (scripts/demo_blender.py, ~20 s): the demo scene built
+    """The main job's Blender half (tools/demo_blender.py, ~20 s): the demo scene built
     and generated through the add-on's operators with the shipped weights."""
     import importlib.util
     import json
@@ -52,7 +52,7 @@ def test_blender_demo_scene_through_the_addon(tmp_path):
 
         pytest.skip("the bpy wheel is not installed")
     env = {k: v for k, v in os.environ.items() if k != "NIFTY_GENERATOR"}  # the product's generator
-    out = subprocess.run([sys.executable, "scripts/demo_blender.py", "--out", str(tmp_path)],
+    out = subprocess.run([sys.executable, "tools/demo_blender.py", "--out", str(tmp_path)],
                          cwd=REPO, capture_output=True, text=True, timeout=600, env=env)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     assert "[generator:" not in out.stdout  # the add-on names a generator other than the model

@@ -6,9 +6,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from core.data.shard import InteractionShard
+from core.factory.data.shard import InteractionShard
 from core.diffusion.denoiser import Denoiser, DenoiserConfig
-from core.diffusion.standin_data import Box, _frame_matrix, box_mesh, sample_mesh_points
+from core.factory.data.standin import Box, _frame_matrix, box_mesh
+from core.objects.point_cloud import sample_surface_points
 from core.motion.pose_state import pose_state_from_motion
 from core.rotations import matrix_about_z
 from core.skeleton import Skeleton
@@ -33,7 +34,7 @@ def tiny_shard(n: int = 8, frames: int = FRAMES, seed: int = 0, action: str = "s
         states.append(s)
         poses.append(_frame_matrix(root[-1, :2] - np.array([0.0, 0.05]), np.array([0.0, 1.0])))
         v, f = box_mesh([Box((0.0, 0.0, 0.25), (0.4, 0.4, 0.5))])
-        points.append(sample_mesh_points(v, f, 64, seed * 100 + i))
+        points.append(sample_surface_points(v, f, 64, seed=seed * 100 + i))
         offsets.append(skel.offsets)
     return InteractionShard(
         np.asarray(states, np.float32), np.asarray(offsets, np.float32), np.arange(n), np.asarray(poses, np.float32),

@@ -8,8 +8,8 @@ import json
 import numpy as np
 import torch
 
-from core.evaluation.protocol import motion_in_object_frame
-from core.evaluation.scenes import scenes_from_dataset, scenes_from_library
+from core.factory.evaluation.protocol import motion_in_object_frame
+from core.factory.evaluation.scenes import scenes_from_dataset, scenes_from_library
 from core.field.pose import to_object_frame
 from core.motion.pose_state import motion_from_pose_state
 from core.skeleton import forward_kinematics

@@ -125,7 +125,7 @@ def test_interaction_guidance_ranks_with_contact_only_when_asked():
 
 @pytest.mark.parametrize("action", ["sit", "lift"])
 def test_the_shipped_models_rank_with_contact(action):
-    from core.diffusion.generate import load_models
+    from core.generate import load_models
 
     models = load_models(action)
     assert models.defaults.contact_weight > 0

@@ -8,7 +8,7 @@ from core.errors import InputError, MeshError
 from core.geometry import MeshQuery
 from core.geometry.triangle_distance import point_triangle_distance_sq, triangle_solid_angle
 from core.objects import make_object
-from core.objects.benchmark import refine
+from tools.bench_objects import refine
 
 
 def unit_box():

@@ -10,7 +10,7 @@ import torch
 import trimesh
 
 from core.body import BodySurface, load_body_template
-from core.metrics import (
+from core.factory.metrics import (
     AnchorSet,
     MotionMetrics,
     approach_frames,
@@ -214,7 +214,7 @@ def test_summary_has_the_papers_columns():
 
 
 def test_a_body_lying_in_the_air_is_tipped_and_bending_or_sitting_is_not():
-    from core.metrics.upright import body_leans, tipped_frames
+    from core.factory.metrics.upright import body_leans, tipped_frames
 
     skeleton = Skeleton.template()
     frames = 10
@@ -281,7 +281,7 @@ def test_a_flipped_pseudonormal_sign_is_confirmed_by_the_winding_number():
     calls deepest are confirmed by the winding number: it agrees with the exact query."""
     from pathlib import Path
 
-    from core.anchors.objects import ObjectSpec
+    from core.factory.anchors.objects import ObjectSpec
 
     case = json.loads((Path(__file__).parent / "data" / "pseudonormal_flip.json").read_text())
     motion = Motion(np.array(case["rotations_wxyz"]), np.array(case["root_translation"]),

@@ -1,4 +1,4 @@
-"""The README's picture of the NIFTY sidebar tab (scripts/render_panel.py, bpy 4.5 wheel):
+"""The README's picture of the NIFTY sidebar tab (tools/render_panel.py, bpy 4.5 wheel):
 the panels' real draw() recorded through the stand-in layout shows what the panels
 should (operator names from their bl_label, property names and values from the RNA),
 unknown layout calls and properties fail loudly, and the whole script writes a PNG."""
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from test_addon_helpers import REPO, bpy, bpy_exit_guard, fresh_scene  # noqa: F401
 
-sys.path.insert(0, str(REPO / "scripts"))
+sys.path.insert(0, str(REPO / "tools"))
 import render_panel  # noqa: E402
 
 
@@ -117,7 +117,7 @@ def test_script_writes_the_picture(tmp_path):
     """The whole script (no Preview Sit: no model run) in its own process: the GPU set-up
     by a Workbench render, the text drawn with blf, a PNG of a sane size."""
     out = tmp_path / "panel.png"
-    run = subprocess.run([sys.executable, str(REPO / "scripts" / "render_panel.py"), "--no-preview", "--out",
+    run = subprocess.run([sys.executable, str(REPO / "tools" / "render_panel.py"), "--no-preview", "--out",
                           str(out)], capture_output=True, text=True, timeout=120, cwd=REPO)
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
     png = out.read_bytes()

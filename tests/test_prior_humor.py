@@ -12,15 +12,15 @@ import torch
 
 from core.errors import WeightsError
 from core.motion.motion import Motion
-from core.prior.base import PoseHistory, TrajectoryGoal
-from core.prior.humor.config import HumorConfig, HumorTrainConfig
-from core.prior.humor.data import ReversedClips, contact_labels, first_pair_states
-from core.prior.humor.frames import frame_of, to_local, to_world
-from core.prior.humor.model import HumorVAE
-from core.prior.humor.reverse_model import HumorReverseModel
-from core.prior.humor.rollout import sample_rollout
-from core.prior.humor.training import feedback_probability, kl_weight_at, train_humor
-from core.prior.humor.weights import load_humor, save_humor
+from core.factory.prior.base import PoseHistory, TrajectoryGoal
+from core.factory.prior.humor.config import HumorConfig, HumorTrainConfig
+from core.factory.prior.humor.data import ReversedClips, contact_labels, first_pair_states
+from core.factory.prior.humor.frames import frame_of, to_local, to_world
+from core.factory.prior.humor.model import HumorVAE
+from core.factory.prior.humor.reverse_model import HumorReverseModel
+from core.factory.prior.humor.rollout import sample_rollout
+from core.factory.prior.humor.training import feedback_probability, kl_weight_at, train_humor
+from core.factory.prior.humor.weights import load_humor, save_humor
 from core.rotations import matrix_from_axis_angle, quat_from_matrix
 from core.skeleton import PARENTS, Skeleton, forward_kinematics
 
@@ -206,7 +206,7 @@ def test_training_resumes_from_checkpoint(clips, tmp_path):
 def test_rollout_evaluation_is_seeded_and_keeps_bones(trained):
     from types import SimpleNamespace
 
-    from core.prior.humor.evaluate import evaluate_rollouts
+    from core.factory.prior.humor.evaluate import evaluate_rollouts
 
     walk = synthetic_walk(200)
     dataset = SimpleNamespace(clips=[SimpleNamespace(info=SimpleNamespace(clip="walk"), motion=walk)])

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import torch
 
-from core.anchors.detect import AnchorRow, detect_sit_anchors, read_anchor_list, write_anchor_list
-from core.anchors.fit import fit_box, fit_seat, penetration
-from core.prior.base import PoseHistory, TrajectoryGoal
-from core.prior.database import MotionDatabase
-from core.prior.matching import ReverseMotionMatching
+from core.factory.anchors.detect import AnchorRow, detect_sit_anchors, read_anchor_list, write_anchor_list
+from core.factory.anchors.fit import fit_box, fit_seat, penetration
+from core.factory.prior.base import PoseHistory, TrajectoryGoal
+from core.factory.prior.database import MotionDatabase
+from core.factory.prior.matching import ReverseMotionMatching
 from core.skeleton import Skeleton, forward_kinematics
 
 
@@ -75,7 +75,7 @@ def test_anchor_list_round_trip(tmp_path):
 
 def test_fitted_seat_supports_without_penetration(cmu_dataset):
     clip = next(c for c in cmu_dataset.clips if c.info.clip == "13_01")
-    from core.anchors.anchor import person_frame_pose
+    from core.factory.anchors.anchor import person_frame_pose
 
     m = clip.motion
     rot, root = person_frame_pose(m.rotation_matrices()[163], m.root_translation[163], m.skeleton.offsets)
@@ -108,7 +108,7 @@ def _planted_frames(joints, toe, frames, min_frame):
 
 
 def test_blended_transition_keeps_a_planted_foot_still(small_model):
-    from core.prior.matching import MatchingConfig
+    from core.factory.prior.matching import MatchingConfig
     from core.skeleton import JOINT_INDEX
 
     model, clips = small_model
@@ -141,7 +141,7 @@ def test_blended_transition_keeps_a_planted_foot_still(small_model):
 
 
 def test_two_bone_ik_reaches_a_reachable_target_and_keeps_the_rest():
-    from core.prior.footlock import LEGS, two_bone_ik
+    from core.factory.prior.footlock import LEGS, two_bone_ik
     from core.rotations import matrix_from_axis_angle
     from core.skeleton import _TEMPLATE_OFFSETS_M
 

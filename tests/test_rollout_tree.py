@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 import torch
 
-from core.anchors.anchor import AnchorPose, load_anchor_file, save_anchor_file
-from core.anchors.objects import ObjectSpec
+from core.factory.anchors.anchor import AnchorPose, load_anchor_file, save_anchor_file
+from core.factory.anchors.objects import ObjectSpec
 from core.errors import InputError
-from core.data.shard import load_dataset_dir
-from core.prior.base import NODE_FRAMES, PoseHistory, Proposal
-from core.rollout.body import sphere_points
-from core.rollout.dataset import DatasetConfig, merge, object_sdf, run_units
-from core.rollout.prune import REASONS, PruneConfig
-from core.rollout.sdf import GridSDF
-from core.rollout.tree import RolloutConfig, grow_tree, steering_point
+from core.factory.data.shard import load_dataset_dir
+from core.factory.prior.base import NODE_FRAMES, PoseHistory, Proposal
+from core.factory.rollout.body import sphere_points
+from core.factory.rollout.dataset import DatasetConfig, merge, object_sdf, run_units
+from core.factory.rollout.prune import REASONS, PruneConfig
+from core.factory.rollout.sdf import GridSDF
+from core.factory.rollout.tree import RolloutConfig, grow_tree, steering_point
 from core.skeleton import JOINT_INDEX, Skeleton
 
 # the stand-in model glides the whole pose, feet and all: it skates by construction
@@ -151,7 +151,7 @@ def test_data_report_counts_empty_trees_and_why(tmp_path):
     """Trees pruned to nothing still count as units, with their prune reasons; a dataset
     of only empty trees gets a report, not an error."""
     from core.commands.data_report import main as report_main
-    from core.rollout.report import data_report
+    from core.factory.rollout.report import data_report
 
     _dataset(tmp_path / "mixed")
     report = data_report(tmp_path / "mixed", sample=8, surface_sample=0, real_skate=0.05)
@@ -160,7 +160,7 @@ def test_data_report_counts_empty_trees_and_why(tmp_path):
     report = data_report(tmp_path / "empty", sample=8, surface_sample=0, real_skate=0.05)
     assert report["counts"]["units"] == 4 and report["counts"]["empty_units"] == 4
     assert report["counts"]["sequences"] == {"train": 0, "val": 0} and report["prune_reasons"]["stationary"] > 0
-    from core.io.mocap_dataset import default_mocap_dir
+    from core.factory.mocap.dataset import default_mocap_dir
 
     if default_mocap_dir() is not None:   # the command compares with real CMU walking
         assert report_main([str(tmp_path / "empty"), "--json", "--plots", str(tmp_path / "plots")]) == 0
@@ -168,7 +168,7 @@ def test_data_report_counts_empty_trees_and_why(tmp_path):
 
 
 def test_data_report_scores_the_body_surface(tmp_path):
-    from core.rollout.report import data_report
+    from core.factory.rollout.report import data_report
 
     _dataset(tmp_path)
     report = data_report(tmp_path, sample=8, surface_sample=4, real_skate=0.05)
@@ -203,8 +203,8 @@ def _landing_node(anchor, away: float):
 
 
 def test_the_landing_node_is_forgiven_what_the_anchor_itself_sinks_in():
-    from core.rollout.body import capsule_points
-    from core.rollout.prune import prune_check
+    from core.factory.rollout.body import capsule_points
+    from core.factory.rollout.prune import prune_check
 
     a = standing_anchor(y=-0.12)             # the fitted box reaches into the capsule body
     sdf = object_sdf(a)
@@ -226,8 +226,8 @@ def test_the_landing_node_is_forgiven_what_the_anchor_itself_sinks_in():
 def test_the_allowance_is_only_forgiven_where_the_anchor_sinks():
     """The same sink 8 cm to the side of the anchor (the body on its way past the seat)
     is a collision."""
-    from core.rollout.body import capsule_points
-    from core.rollout.prune import prune_check
+    from core.factory.rollout.body import capsule_points
+    from core.factory.rollout.prune import prune_check
 
     a = standing_anchor(y=-0.12)
     sdf = object_sdf(a)
@@ -247,8 +247,8 @@ def test_the_allowance_is_only_forgiven_where_the_anchor_sinks():
 def test_the_capsule_body_is_checked_away_from_the_anchor():
     """An obstacle between the joint spheres but inside a capsule (a seat edge inside a
     thigh) cuts a node that is not the landing one."""
-    from core.rollout.body import capsule_points
-    from core.rollout.prune import prune_check
+    from core.factory.rollout.body import capsule_points
+    from core.factory.rollout.prune import prune_check
 
     a = standing_anchor()
     joints = torch.from_numpy(a.joints()).float()
@@ -270,8 +270,8 @@ def test_the_capsule_body_is_checked_away_from_the_anchor():
 
 
 def test_a_sliding_foot_is_cut_and_node_skating_is_the_metric():
-    from core.metrics.foot_skate import foot_skating
-    from core.rollout.prune import node_foot_skate, prune_check
+    from core.factory.metrics.foot_skate import foot_skating
+    from core.factory.rollout.prune import node_foot_skate, prune_check
 
     a = standing_anchor(y=-0.8)
     sdf = object_sdf(a)
@@ -316,8 +316,8 @@ def test_the_detour_brings_starts_from_behind_a_tall_object():
 
 def test_the_starts_plot_draws_every_start_where_it_is(tmp_path):
     """The dataset-wide bird's-eye plot: a dot at each motion's start, in its object's frame."""
-    from core.data.shard import InteractionShard
-    from core.rollout.report import plot_starts
+    from core.factory.data.shard import InteractionShard
+    from core.factory.rollout.report import plot_starts
 
     _dataset(tmp_path)
     data = [InteractionShard.load(p) for p in sorted(tmp_path.glob("*/shard-*.npz"))]

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from core.diffusion.training import TrainConfig, train_denoiser
+from core.factory.training.denoiser import TrainConfig, train_denoiser
 from core.diffusion.weights import load_denoiser, load_field, save_component
 from core.errors import InputError, MeshError, WeightsError
 
@@ -44,7 +44,7 @@ def test_torchrun_two_processes_match_one_process_with_the_whole_batch(tmp_path)
         "import json, sys, torch\n"
         f"sys.path.insert(0, {str(TESTS)!r}); sys.path.insert(0, {str(REPO)!r})\n"
         "torch.set_num_threads(1)\n"
-        "from core.diffusion.training import TrainConfig, train_denoiser, init_distributed\n"
+        "from core.factory.training.denoiser import TrainConfig, train_denoiser, init_distributed\n"
         "from test_diffusion_helpers import tiny_config, tiny_shard\n"
         "info = init_distributed()\n"
         "_, losses = train_denoiser(tiny_shard(), tiny_config(), TrainConfig(steps=5, batch_size=8, log_every=1000,"
@@ -65,7 +65,7 @@ def test_torchrun_two_processes_match_one_process_with_the_whole_batch(tmp_path)
 
 @pytest.fixture()
 def weights_dir(tmp_path):
-    from core.diffusion.generate import StartPose
+    from core.diffusion.start_pose import StartPose
     from core.field.model import FieldConfig, InteractionField
 
     shard = tiny_shard()
@@ -105,14 +105,14 @@ def test_weights_roundtrip_and_hash_checks(weights_dir):
 
 
 def _box(size=(0.45, 0.45, 0.5), at=(1.0, 2.0)):
-    from core.diffusion.standin_data import Box, box_mesh
+    from core.factory.data.standin import Box, box_mesh
 
     v, f = box_mesh([Box((at[0], at[1], size[2] / 2), size)])
     return v, f
 
 
 def test_generate_interaction_end_to_end(weights_dir):
-    from core.diffusion.generate import GenerationRequest, generate_interaction, generate_interaction_steps
+    from core.generate import GenerationRequest, generate_interaction, generate_interaction_steps
 
     v, f = _box()
     req = GenerationRequest("sit", v, f, start_xy=(1.0, -1.0), num_samples=4, steps=3, guidance=0.5, cfg=1.5,
@@ -133,7 +133,7 @@ def test_generate_interaction_end_to_end(weights_dir):
 
 
 def test_generate_rejects_bad_scale_and_far_start(weights_dir):
-    from core.diffusion.generate import GenerationRequest, generate_interaction
+    from core.generate import GenerationRequest, generate_interaction
 
     for scale, match in ((100.0, "centimetres"), (0.01, "smaller")):
         v, f = _box()
@@ -167,9 +167,9 @@ def test_sample_command_writes_the_motion_format(weights_dir, tmp_path):
 
 def test_tiny_evaluation_with_the_paper_metrics(weights_dir, tmp_path):
     from core.commands.eval import main as eval_main
-    from core.diffusion.generate import load_models
-    from core.evaluation.protocol import EvalSettings, evaluate_scenes, summary_row
-    from core.evaluation.scenes import scenes_from_library
+    from core.generate import load_models
+    from core.factory.evaluation.protocol import EvalSettings, evaluate_scenes, summary_row
+    from core.factory.evaluation.scenes import scenes_from_library
 
     models = load_models("sit", str(weights_dir))
     skel_offsets = tiny_shard().offsets[0]

@@ -1,7 +1,7 @@
 """Signed distance of points to one posed body surface (negative inside the body).
 
 The body template is one closed, consistently wound triangle mesh (checked when it is
-built: ``scripts/build_body_template.py``), so the query's inside test is the exact
+built: ``tools/build_body_template.py``), so the query's inside test is the exact
 winding number of ``core.geometry`` (``method == "winding_number"``). Skinning can fold
 a posed mesh onto itself at sharply bent joints; a winding number then counts the fold
 twice or not at all, but it stays right everywhere else, which a ray-parity test does

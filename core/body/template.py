@@ -164,7 +164,7 @@ def _load_cached(path: str, mtime: float) -> BodyTemplate:
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
         raise BodyTemplateError(
             f"cannot read the body template {path!r} ({exc}); rebuild it with "
-            "scripts/build_body_template.py (see core/body/assets/README.md)"
+            "tools/build_body_template.py (see core/body/assets/README.md)"
         ) from exc
     missing = {"vertices", "faces", "weights", "rest_joints", "shape_names", "joint_names"} - set(arrays)
     if missing:
@@ -192,7 +192,7 @@ def load_body_template(path: str | os.PathLike | None = None) -> BodyTemplate:
     p = Path(path) if path is not None else ASSET_PATH
     if not p.exists():
         raise BodyTemplateError(
-            f"the body template {str(p)!r} is missing; build it with scripts/build_body_template.py "
+            f"the body template {str(p)!r} is missing; build it with tools/build_body_template.py "
             "(see core/body/assets/README.md)"
         )
     return _load_cached(str(p.resolve()), p.stat().st_mtime)

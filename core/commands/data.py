@@ -5,11 +5,11 @@
     python -m core data --merge --out DIR
 
 ``--anchors``: a reviewed list (.csv: clip, frame, action, notes; default: the shipped
-core/anchors/anchors.csv, each row also mirrored) or an anchor file (.json, the format
-in core/anchors/anchor.py). Reruns skip finished shards; ``--shard I/N`` lets N
+core/factory/anchors/anchors.csv, each row also mirrored) or an anchor file (.json, the format
+in core/factory/anchors/anchor.py). Reruns skip finished shards; ``--shard I/N`` lets N
 processes split the work (run them on the same --out), and ``--merge`` checks that all
 are done and writes DIR/summary.json. Read a split with
-``core.data.shard.load_dataset_dir(DIR / "train")`` (or ``"val"``).
+``core.factory.data.shard.load_dataset_dir(DIR / "train")`` (or ``"val"``).
 """
 
 from __future__ import annotations
@@ -52,13 +52,13 @@ def _parse_shard(text: str) -> tuple[int, int]:
 
 
 def load_anchors(action: str, anchors_path: Path | None, mocap_dir: Path | None = None, max_anchors: int | None = None):
-    from core.anchors.anchor import anchors_from_list, load_anchor_file
-    from core.anchors.detect import read_anchor_list
+    from core.factory.anchors.anchor import anchors_from_list, load_anchor_file
+    from core.factory.anchors.detect import read_anchor_list
 
     if anchors_path is not None and anchors_path.suffix.lower() == ".json":
         anchors = [a for a in load_anchor_file(anchors_path) if a.action == action]
     else:
-        from core.io.mocap_dataset import load_mocap_dataset
+        from core.factory.mocap.dataset import load_mocap_dataset
 
         rows = read_anchor_list(anchors_path) if anchors_path is not None else None
         anchors = anchors_from_list(load_mocap_dataset(mocap_dir), rows, action=action)
@@ -70,21 +70,21 @@ def build_model(name: str, mocap_dir: Path | None = None, humor_weights: Path | 
 
     torch.set_num_threads(1)
     if name == "humor":
-        from core.prior.humor.reverse_model import HumorReverseModel
-        from core.prior.humor.weights import load_humor
+        from core.factory.prior.humor.reverse_model import HumorReverseModel
+        from core.factory.prior.humor.weights import load_humor
 
         folder = humor_weights or Path(__file__).resolve().parents[1] / "weights" / "humor"
         return HumorReverseModel(load_humor(folder))
-    from core.io.mocap_dataset import load_mocap_dataset
-    from core.prior.database import MotionDatabase
-    from core.prior.matching import ReverseMotionMatching
+    from core.factory.mocap.dataset import load_mocap_dataset
+    from core.factory.prior.database import MotionDatabase
+    from core.factory.prior.matching import ReverseMotionMatching
 
     return ReverseMotionMatching(MotionDatabase.from_mocap(load_mocap_dataset(mocap_dir)))
 
 
 def _run(args: argparse.Namespace) -> int:
     from core.errors import InputError
-    from core.rollout.dataset import DatasetConfig, merge, rollout_config, run_units
+    from core.factory.rollout.dataset import DatasetConfig, merge, rollout_config, run_units
 
     if args.merge:
         summary = merge(args.out)

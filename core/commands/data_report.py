@@ -1,5 +1,5 @@
 """``python -m core data-report DIR [--json] [--plots DOCS_DIR]``: what a synthetic
-dataset holds and how good it is (see ``core.rollout.report``)."""
+dataset holds and how good it is (see ``core.factory.rollout.report``)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ def add_parser(sub) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from core.errors import InputError
-    from core.rollout.report import _shard_files, _unit_files, data_report, plot_starts, plot_stick_figures, plot_tree
+    from core.factory.rollout.report import _shard_files, _unit_files, data_report, plot_starts, plot_stick_figures, plot_tree
 
     if not _unit_files(args.dir):
         raise InputError(f"no dataset units under {str(args.dir)!r} (expected train/ and val/ with shard-*.json)")

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from core.motion.motion import Motion
-from core.objects.preview import write_png
-from core.rollout.plot import Canvas
+from core.factory.pictures.library import write_png
+from core.factory.pictures.raster import Canvas
 from core.skeleton import PARENTS
 
 _PANEL = 420

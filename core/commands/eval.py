@@ -1,12 +1,12 @@
 """``python -m core eval --action sit --scenes 100 [--data VAL_DIR] [--json]``: guided
 against unguided sampling on seeded test scenes, scored with the paper's metrics.
 
-Scenes (``core.evaluation.scenes``): with ``--data`` (a dataset split, e.g. the ``val``
+Scenes (``core.factory.evaluation.scenes``): with ``--data`` (a dataset split, e.g. the ``val``
 folder ``python -m core data`` wrote) each scene takes a held-out motion's fitted object,
 its start pose (reached by the time-reversed motion model) and a perturbed placement
 1-5 m away; without it, library objects 1-5 m in front of the default start pose.
 
-Metrics (``core.metrics``, body surface against the object mesh): foot skate (cm per
+Metrics (``core.factory.metrics``, body surface against the object mesh): foot skate (cm per
 frame), %D2O <= 2 cm and D2O p95 (last frame), %penetration <= 2 cm during the approach
 (over the motions that reach the object), the final guidance score G, seconds per scene.
 
@@ -66,7 +66,7 @@ def _configure(p: argparse.ArgumentParser) -> None:
 
 
 def make_scenes(action: str, count: int, seed: int, data: Path | None, models):
-    from core.evaluation.scenes import scenes_from_dataset, scenes_from_library
+    from core.factory.evaluation.scenes import scenes_from_dataset, scenes_from_library
     from core.skeleton import Skeleton
 
     if data is not None:
@@ -78,10 +78,10 @@ def make_scenes(action: str, count: int, seed: int, data: Path | None, models):
 def _run(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
-    from core.diffusion.generate import load_models
+    from core.generate import load_models
     from core.diffusion.weights import load_field
     from core.errors import InputError
-    from core.evaluation.protocol import EvalSettings, evaluate_scenes, summary_row
+    from core.factory.evaluation.protocol import EvalSettings, evaluate_scenes, summary_row
 
     if args.scenes < 1 or args.samples < 1:
         raise InputError("--scenes and --samples must be at least 1")

@@ -27,7 +27,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def convert_one(source: Path, out: Path) -> int:
-    from core.io.convert import convert_bvh_file
+    from core.factory.mocap.convert import convert_bvh_file
 
     clip = convert_bvh_file(source, out)
     print(f"wrote {out}: {clip.num_frames} frames at {clip.fps:g} fps ({clip.duration:.1f} s)")
@@ -35,7 +35,7 @@ def convert_one(source: Path, out: Path) -> int:
 
 
 def report(mocap_dir: Path | None, cache_dir: Path | None) -> int:
-    from core.io.mocap_dataset import load_mocap_dataset
+    from core.factory.mocap.dataset import load_mocap_dataset
 
     start = time.perf_counter()
 

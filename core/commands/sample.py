@@ -62,7 +62,7 @@ def load_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from core.diffusion.generate import GenerationRequest, generate_interaction
+    from core.generate import GenerationRequest, generate_interaction
     from core.motion.motion import save_motion_npz
 
     vertices, faces = load_mesh(args.mesh)

@@ -4,7 +4,7 @@
     python -m core train field --action sit --data DATASET_DIR --denoiser RUN_DIR --out RUN_DIR
     torchrun --nproc_per_node 2 -m core.commands.train denoiser ...      (DDP, gloo on CPU)
 
-``--data standin`` builds the CMU stand-in dataset (``core.diffusion.standin_data``)
+``--data standin`` builds the CMU stand-in dataset (``core.factory.data.standin``)
 instead of reading issue 4's shards. The run folder gets ``checkpoint.pt`` (resumable:
 run the same command again), then the weights (``denoiser.pt``/``field.pt`` + config
 JSON + ``hashes.json``). ``--weights-dir`` also writes them there (e.g. core/weights/sit).
@@ -64,21 +64,21 @@ def load_training_data(action: str, data: str):
     from core.errors import InputError
 
     if data == "standin":
-        from core.diffusion.standin_data import build_standin_shard
+        from core.factory.data.standin import build_standin_shard
 
         return build_standin_shard(action)
-    from core.data.mapped import open_dataset_dir
-    from core.diffusion.standin_data import POINTS
+    from core.factory.data.mapped import open_dataset_dir
+    from core.objects.point_cloud import MODEL_POINT_COUNT
 
-    # memory-mapped: a full synthetic split is several GB; the sampler sees POINTS points
-    shard = open_dataset_dir(data, max_points=POINTS)
+    # memory-mapped: a full synthetic split is several GB; the sampler sees MODEL_POINT_COUNT points
+    shard = open_dataset_dir(data, max_points=MODEL_POINT_COUNT)
     if shard.action != action:
         raise InputError(f"{data} holds {shard.action!r} motions, not {action!r}")
     return shard
 
 
 def _run(args: argparse.Namespace) -> int:
-    from core.diffusion.training import TrainConfig, init_distributed
+    from core.factory.training.denoiser import TrainConfig, init_distributed
 
     dist_info = init_distributed()
     shard = load_training_data(args.action, args.data)
@@ -86,8 +86,11 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{len(shard)} {args.action} motions from {args.data}", file=sys.stderr)
     if args.component == "denoiser":
         from core.diffusion.denoiser import DenoiserConfig
-        from core.diffusion.training import train_denoiser
-        from core.diffusion.weights import save_component
+        from core.factory.training.denoiser import train_denoiser
+        from core.diffusion.schedule import NoiseSchedule
+        from core.diffusion.weights import save_denoiser
+        from core.factory.training.start_pose import start_pose_from_shard
+        from core.weights_store import save_component
 
         model_config = DenoiserConfig(
             frames=shard.states.shape[1], d_model=args.d_model, layers=args.layers, heads=args.heads,
@@ -97,17 +100,16 @@ def _run(args: argparse.Namespace) -> int:
                              checkpoint_every=args.checkpoint_every, threads=args.threads, device=args.device)
         model, _ = train_denoiser(shard, model_config, config, args.out, dist_info=dist_info)
         if dist_info.is_main:
-            from core.diffusion.generate import StartPose
-
-            start = StartPose.from_shard(shard)
+            start = start_pose_from_shard(shard)
             for folder in filter(None, (args.out, args.weights_dir)):
-                save_component(folder, args.name or "denoiser", model, "denoiser", model_config)
+                save_denoiser(folder, model, NoiseSchedule(model_config.num_train_steps), args.name or "denoiser")
                 save_component(folder, "start_pose", start, "start_pose", None)
         return 0
-    from core.diffusion.weights import load_denoiser, save_component
+    from core.diffusion.weights import load_denoiser, load_schedule
+    from core.weights_store import save_component
     from core.errors import InputError
     from core.field.model import FieldConfig
-    from core.field.training import FieldTrainConfig, train_field
+    from core.factory.training.field import FieldTrainConfig, train_field
 
     if args.denoiser is None:
         raise InputError("training a field needs --denoiser (the folder of the trained denoiser)")
@@ -122,7 +124,7 @@ def _run(args: argparse.Namespace) -> int:
            if value is not None},
     )
     field = train_field(shard, denoiser, None if args.kind == "nearest_anchor" else FieldConfig(kind=args.kind, local=args.local, markers=args.markers),
-                        config, args.out / name, dist_info=dist_info)
+                        config, args.out / name, dist_info=dist_info, schedule=load_schedule(args.denoiser))
     if dist_info.is_main:
         component = "nearest_anchor_field" if args.kind == "nearest_anchor" else "field"
         for folder in filter(None, (args.out, args.weights_dir)):

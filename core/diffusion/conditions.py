@@ -70,7 +70,7 @@ class Conditions:
 
 
 def conditions_from_shard(shard, rows) -> Conditions:
-    """Conditions of rows of an InteractionShard (``core.data.shard``)."""
+    """Conditions of rows of an InteractionShard (``core.factory.data.shard``)."""
     import numpy as np
 
     rows = np.asarray(rows)

@@ -24,7 +24,7 @@ Classifier-free guidance: the object tokens (points and R_o) are replaced by lea
 start pose are always given (they describe the character, not the task).
 
 Motions shorter than 150 frames are padded with their last frame before they get here
-(``core.diffusion.standin_data``; issue 4's shards are always 150 frames).
+(``core.factory.data.standin``; issue 4's shards are always 150 frames).
 
 The per-channel normalisation statistics live in the module as buffers, so a saved
 state dict is the whole model.
@@ -40,6 +40,7 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
+from core.diffusion.schedule import NoiseSchedule
 from core.diffusion.conditions import Conditions
 from core.motion.pose_state import STATE_SIZE
 
@@ -187,13 +188,12 @@ class Denoiser(nn.Module):
         return self.forward_encoded(x_t, k, self.encode_conditions(conditions), drop_object)
 
 
-def denoiser_loss(model: Denoiser, x0: torch.Tensor, k: torch.Tensor, noise: torch.Tensor, alphas_cumprod: torch.Tensor,
+def denoiser_loss(model: Denoiser, x0: torch.Tensor, k: torch.Tensor, noise: torch.Tensor, schedule: NoiseSchedule,
                   conditions: Conditions, drop_object: torch.Tensor) -> torch.Tensor:
     """The paper's L2 loss ||M(x_k, k, C) - x0||^2 (mean over every number).
 
     x0: (B, F, 336) normalised clean motions; k: (B,) steps in [0, K); noise like x0;
     drop_object: (B,) bool, the classifier-free-guidance dropout draw.
     """
-    a = alphas_cumprod.to(x0.dtype)[k][:, None, None]
-    x_t = a.sqrt() * x0 + (1 - a).sqrt() * noise
+    x_t = schedule.add_noise(x0, noise, k)
     return (model(x_t, k, conditions, drop_object) - x0).pow(2).mean()

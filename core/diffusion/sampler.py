@@ -9,14 +9,16 @@ to cancel -> ``CancelledError``).
 
 Per step, with x_t the current noisy motions (normalised):
 
-    x0_hat   = M(x_t, t) + s (M(x_t, t, C) - M(x_t, t))        classifier-free guidance
+    x0_hat   = cfg.predict(M, x_t, t)                           classifier-free guidance
                (its first pose replaced by the start pose: inpainting the known frame)
     x0_tilde = x0_hat - alpha * grad G(x0_hat)                  guidance (optional)
     x_s      = plan.step(x0_tilde, x_t, t, s, noise)            ancestral / DDIM
 
-The gradient is taken on x0_hat ("x0") or, as in the paper, through the denoiser with
-respect to x_t ("input"). The candidates are ranked by the guidance's score of their final
-motion (G, plus a contact penalty where the guidance adds one: ``core.guidance``).
+Each rule is an object the loop is handed: the plan (``schedule.py``: which steps, the
+update), classifier-free guidance (``cfg.py``), and the guidance (``core.guidance``: its
+objective G, its step policy -- when to guide, the step size, backtracking, and whether
+the gradient is taken on x0_hat or, as in the paper, through the denoiser with respect to
+x_t -- and the ranking of the final candidates: G plus any penalty it adds).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from dataclasses import dataclass
 
 import torch
 
+from core.diffusion.cfg import ClassifierFreeGuidance
 from core.diffusion.conditions import Conditions
 from core.diffusion.denoiser import Denoiser
 from core.diffusion.schedule import SamplingPlan
@@ -46,12 +49,13 @@ class SamplerStep:
 @dataclass(frozen=True)
 class SampleResult:
     """states: (N, F, 336) pose states (not normalised); scores: (N,) the guidance's
-    final score (G, plus any contact penalty; zeros without guidance); best: index of the
-    lowest score."""
+    ranking score (G, plus any contact penalty; zeros without guidance); best: index of
+    the lowest score; energies: (N,) G alone (zeros without guidance)."""
 
     states: torch.Tensor
     scores: torch.Tensor
     best: int
+    energies: torch.Tensor
 
 
 def _check_finite(x: torch.Tensor, what: str, step: int) -> None:
@@ -62,58 +66,12 @@ def _check_finite(x: torch.Tensor, what: str, step: int) -> None:
         )
 
 
-def step_scale(g: torch.Tensor, grad: torch.Tensor, config) -> torch.Tensor:
-    """(N,) what multiplies alpha: G / |grad G|^2 for the Polyak rule, else 1."""
-    if config.step == "fixed":
-        return torch.ones_like(g)
-    return g / grad.flatten(1).pow(2).sum(dim=1).clamp_min(1e-12)
-
-
-def descend_x0(x0: torch.Tensor, objective: Callable[[torch.Tensor], torch.Tensor], config) -> torch.Tensor:
-    """``config.iterations`` gradient steps of size alpha on G at the clean estimate.
-
-    x0: (N, F, D) normalised; objective: (N, F, D) -> (N,). With ``config.backtrack``
-    each candidate keeps a step only if it lowers its G, else it stays and its step size
-    halves (monotone: G never goes up).
-    """
-    def value_and_grad(x: torch.Tensor, need_grad: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
-        if not need_grad:
-            with torch.no_grad():
-                return objective(x), None
-        with torch.enable_grad():
-            x_in = x.detach().requires_grad_(True)
-            g = objective(x_in)
-            (grad,) = torch.autograd.grad(g.sum(), x_in)
-        return g.detach(), grad
-
-    alpha = torch.full((x0.shape[0],), float(config.alpha), dtype=x0.dtype)
-    g0, grad = value_and_grad(x0, True)
-    for i in range(config.iterations):
-        trial = x0 - (alpha * step_scale(g0, grad, config))[:, None, None] * grad
-        last = i == config.iterations - 1
-        if not config.backtrack:
-            x0 = trial
-            if not last:
-                g0, grad = value_and_grad(x0, True)
-            continue
-        # the trial's value decides acceptance; its gradient is the next step's (one
-        # field pass per iteration, none wasted on the last)
-        g1, grad1 = value_and_grad(trial, not last)
-        better = torch.isfinite(g1) & (g1 < g0)
-        x0 = torch.where(better[:, None, None], trial, x0)
-        alpha = torch.where(better, alpha, alpha * 0.5)
-        if not last:
-            g0 = torch.where(better, g1, g0)
-            grad = torch.where(better[:, None, None], grad1, grad)
-    return x0
-
-
 def sample_guided_steps(
     model: Denoiser,
     conditions: Conditions,
     plan: SamplingPlan,
     guidance=None,
-    cfg_scale: float = 1.0,
+    cfg: ClassifierFreeGuidance = ClassifierFreeGuidance(),
     num_samples: int = 10,
     generator: torch.Generator | None = None,
 ) -> Generator[SamplerStep, None, SampleResult]:
@@ -125,32 +83,20 @@ def sample_guided_steps(
     """
     if generator is None:
         generator = torch.Generator().manual_seed(0)
-    cfg = model.config
+    config = model.config
     cond = conditions.expand(num_samples).to(torch.float32)
     was_training = model.training
     model.eval()
     try:
         with torch.no_grad():
-            encoded = model.encode_conditions(cond)
+            prepared_cfg = cfg.prepare(model.encode_conditions(cond), num_samples)
         prepared = guidance.prepare(cond) if guidance is not None else None
-        use_cfg = cfg_scale != 1.0
-        if use_cfg:
-            from core.diffusion.denoiser import EncodedConditions
-
-            encoded2 = EncodedConditions(torch.cat([encoded.object, encoded.object]),
-                                         torch.cat([encoded.character, encoded.character]))
-            drop = torch.cat([torch.zeros(num_samples, dtype=torch.bool), torch.ones(num_samples, dtype=torch.bool)])
-
+        policy = guidance.policy if guidance is not None else None
         start = model.normalize(cond.start_pose)[:, None]
 
         def predict(x_t: torch.Tensor, t: int) -> torch.Tensor:
             k = torch.full((x_t.shape[0],), t, dtype=torch.long)
-            if not use_cfg:
-                out = model.forward_encoded(x_t, k, encoded)
-            else:
-                both = model.forward_encoded(torch.cat([x_t, x_t]), torch.cat([k, k]), encoded2, drop)
-                cond_out, uncond_out = both[:num_samples], both[num_samples:]
-                out = uncond_out + cfg_scale * (cond_out - uncond_out)
+            out = cfg.predict(model, x_t, k, prepared_cfg)
             # the first pose is known (the start pose condition): keep it (inpainting)
             return torch.cat([start.to(out.dtype), out[:, 1:]], dim=1)
 
@@ -163,24 +109,23 @@ def sample_guided_steps(
         def objective(x0: torch.Tensor) -> torch.Tensor:
             return guidance.objective(with_start(x0), cond, prepared)
 
-        shape = (num_samples, cfg.frames, cfg.state_size)
+        shape = (num_samples, config.frames, config.state_size)
         x = torch.randn(shape, generator=generator)
         pairs = plan.pairs()
         for i, (t, s) in enumerate(pairs):
-            gc = guidance.config if guidance is not None else None
-            active = gc is not None and gc.alpha > 0 and gc.min_step <= t <= gc.max_step
-            if active and gc.gradient == "input":
+            active = policy is not None and policy.active(t)
+            if active and policy.through_denoiser:
                 with torch.enable_grad():
                     x_in = x.detach().requires_grad_(True)
                     x0_hat = predict(x_in, t)
                     g0 = objective(x0_hat)
                     (grad,) = torch.autograd.grad(g0.sum(), x_in)
-                x0 = x0_hat.detach() - (gc.alpha * step_scale(g0.detach(), grad, gc))[:, None, None] * grad
+                x0 = policy.step_from_gradient(x0_hat.detach(), g0.detach(), grad)
             else:
                 with torch.no_grad():
                     x0 = predict(x, t)
                 if active:
-                    x0 = descend_x0(x0, objective, gc)
+                    x0 = policy.descend(x0, objective)
             x0 = torch.cat([start.to(x0.dtype), x0[:, 1:]], dim=1)  # guidance may not move the known first pose
             _check_finite(x0, "the clean-motion estimate", t)
             noise = torch.randn(shape, generator=generator) if plan.eta > 0 and s >= 0 else None
@@ -192,11 +137,12 @@ def sample_guided_steps(
         states = model.denormalize(x.detach())
         if guidance is not None:
             with torch.no_grad():
-                scores = guidance.score(with_start(x.detach()), cond, prepared)
+                ranked = guidance.rank(with_start(x.detach()), cond, prepared)
+            scores, energies = ranked.score, ranked.energy
             _check_finite(scores, "the candidates' scores", 0)
         else:
-            scores = torch.zeros(num_samples)
-        return SampleResult(states, scores, int(torch.argmin(scores)))
+            scores = energies = torch.zeros(num_samples)
+        return SampleResult(states, scores, int(torch.argmin(scores)), energies)
     finally:
         model.train(was_training)
 
@@ -206,14 +152,14 @@ def sample_guided(
     conditions: Conditions,
     plan: SamplingPlan,
     guidance=None,
-    cfg_scale: float = 1.0,
+    cfg: ClassifierFreeGuidance = ClassifierFreeGuidance(),
     num_samples: int = 10,
     generator: torch.Generator | None = None,
     progress: Callable[[int, int], bool | None] | None = None,
 ) -> SampleResult:
     """Run ``sample_guided_steps`` to the end. ``progress(done, total)`` is called after
     every step; returning False cancels (``CancelledError``)."""
-    return run_to_end(sample_guided_steps(model, conditions, plan, guidance, cfg_scale, num_samples, generator), progress)
+    return run_to_end(sample_guided_steps(model, conditions, plan, guidance, cfg, num_samples, generator), progress)
 
 
 def run_to_end(loop, progress: Callable[[int, int], bool | None] | None = None):

@@ -48,8 +48,10 @@ class NoiseSchedule:
         return _cosine_alphas_cumprod(self.num_train_steps, self.cosine_offset, self.max_beta).clone()
 
     def add_noise(self, x0: torch.Tensor, noise: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
-        """x_k = sqrt(abar_k) x0 + sqrt(1 - abar_k) noise; k (B,) long."""
-        a = self.alphas_cumprod().to(x0.dtype)[k].reshape((-1,) + (1,) * (x0.ndim - 1))
+        """The forward process, written once: x_k = sqrt(abar_k) x0 + sqrt(1 - abar_k) noise.
+
+        x0, noise: (B, ...); k: (B,) long steps in [0, K) (on x0's device)."""
+        a = self.alphas_cumprod().to(device=x0.device, dtype=x0.dtype)[k].reshape((-1,) + (1,) * (x0.ndim - 1))
         return a.sqrt() * x0 + (1 - a).sqrt() * noise
 
 

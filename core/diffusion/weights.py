@@ -1,125 +1,47 @@
-"""Saving and loading model components: weights + config JSON + recorded sha256.
+"""The denoiser's weights and its noise schedule, read from a weights folder.
 
-A weights folder (e.g. ``core/weights/sit/``) holds, per component NAME:
-
-    NAME.pt      the state dict (``torch.save``), loaded with ``weights_only=True``
-    NAME.json    {"component": "denoiser" | "field", "config": {...}}: the frozen
-                 config dataclass, so the module can be rebuilt without code guesses
-and one ``hashes.json`` mapping every NAME.pt to its sha256. Loading checks the hash
-first: a tampered, truncated or swapped file is a ``WeightsError`` that says so.
+``denoiser.json`` holds the denoiser's config and the noise schedule it was trained on
+(``"schedule"``); sampling reads the schedule from there, so a model trained on another
+schedule samples on its own. Folders written before the schedule was saved get the
+cosine schedule over the config's ``num_train_steps`` (what training used then).
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 from dataclasses import asdict
-from pathlib import Path
 
-import torch
-
+from core.diffusion.denoiser import Denoiser, DenoiserConfig
+from core.diffusion.schedule import NoiseSchedule
 from core.errors import WeightsError
-
-HASHES = "hashes.json"
-
-
-def sha256_file(path: str | os.PathLike) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+from core.weights_store import load_state, read_component, read_metadata, save_component
 
 
-def _read_hashes(directory: Path) -> dict[str, str]:
-    path = directory / HASHES
-    if not path.exists():
-        return {}
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise WeightsError(f"the weights hash list {path} is unreadable: {exc}") from exc
+def save_denoiser(directory: str | os.PathLike, model: Denoiser, schedule: NoiseSchedule, name: str = "denoiser"):
+    """Write the denoiser (``name``.pt/.json) with its noise schedule."""
+    if schedule.num_train_steps != model.config.num_train_steps:
+        raise ValueError(f"the schedule has {schedule.num_train_steps} steps, the denoiser {model.config.num_train_steps}")
+    return save_component(directory, name, model, "denoiser", model.config, extra={"schedule": asdict(schedule)})
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def save_component(directory: str | os.PathLike, name: str, module: torch.nn.Module, component: str, config) -> Path:
-    """Write NAME.pt, NAME.json and record the hash. ``config`` is a dataclass or None."""
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    path = directory / f"{name}.pt"
-    tmp = path.with_name(path.name + ".tmp")
-    state = {k: v.detach().clone().contiguous() for k, v in module.state_dict().items()}
-    torch.save(state, tmp)
-    os.replace(tmp, path)
-    meta = {"component": component, "config": asdict(config) if config is not None else None}
-    _atomic_write_text(directory / f"{name}.json", json.dumps(meta, indent=2, sort_keys=True) + "\n")
-    hashes = _read_hashes(directory)
-    hashes[path.name] = sha256_file(path)
-    _atomic_write_text(directory / HASHES, json.dumps(hashes, indent=2, sort_keys=True) + "\n")
-    return path
-
-
-def read_component(directory: str | os.PathLike, name: str) -> tuple[dict, dict[str, torch.Tensor]]:
-    """(metadata, state dict) of a component, after checking its recorded sha256."""
-    directory = Path(directory)
-    path = directory / f"{name}.pt"
-    meta_path = directory / f"{name}.json"
-    if not path.exists() or not meta_path.exists():
-        raise WeightsError(f"no weights {name!r} in {directory} (expected {path.name} and {meta_path.name})")
-    expected = _read_hashes(directory).get(path.name)
-    if expected is None:
-        raise WeightsError(f"{path} has no recorded sha256 in {directory / HASHES}; refusing to load it")
-    actual = sha256_file(path)
-    if actual != expected:
-        raise WeightsError(
-            f"{path} does not match its recorded sha256 (file {actual[:12]}..., recorded {expected[:12]}...): "
-            "it is truncated, corrupted or was replaced. Reinstall the extension or retrain the weights."
-        )
-    try:
-        meta = json.loads(meta_path.read_text())
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # any unreadable file is the same user error
-        raise WeightsError(f"cannot read weights {path}: {exc}") from exc
-    if not isinstance(state, dict):
-        raise WeightsError(f"{path} does not hold a state dict")
-    return meta, state
-
-
-def load_denoiser(directory: str | os.PathLike, name: str = "denoiser"):
-    from core.diffusion.denoiser import Denoiser, DenoiserConfig
-
+def load_denoiser(directory: str | os.PathLike, name: str = "denoiser") -> Denoiser:
     meta, state = read_component(directory, name)
     if meta.get("component") != "denoiser":
         raise WeightsError(f"{name} in {directory} is a {meta.get('component')!r}, not a denoiser")
-    model = Denoiser(DenoiserConfig(**meta["config"]))
-    _load_state(model, state, directory, name)
+    try:
+        model = Denoiser(DenoiserConfig(**meta["config"]))
+    except (TypeError, ValueError) as exc:
+        raise WeightsError(f"the config of {name} in {directory} is not a denoiser config: {exc}") from exc
+    load_state(model, state, directory, name)
     return model.eval()
 
 
-def load_field(directory: str | os.PathLike, name: str = "field"):
-    from core.field.model import FieldConfig, InteractionField, NearestAnchorField
-
-    meta, state = read_component(directory, name)
-    if meta.get("component") == "nearest_anchor_field":
-        if "anchors" not in state:
-            raise WeightsError(f"{name} in {directory} has no anchors")
-        return NearestAnchorField(state["anchors"]).eval()
-    if meta.get("component") != "field":
-        raise WeightsError(f"{name} in {directory} is a {meta.get('component')!r}, not an interaction field")
-    field = InteractionField(FieldConfig(**meta["config"]))
-    _load_state(field, state, directory, name)
-    return field.eval()
-
-
-def _load_state(module: torch.nn.Module, state: dict, directory, name: str) -> None:
+def load_schedule(directory: str | os.PathLike, name: str = "denoiser") -> NoiseSchedule:
+    """The noise schedule saved beside the denoiser ``name``."""
+    meta = read_metadata(directory, name)
     try:
-        module.load_state_dict(state)
-    except (RuntimeError, KeyError) as exc:
-        raise WeightsError(f"weights {name} in {directory} do not fit their config: {exc}") from exc
-    module.requires_grad_(False)
+        if "schedule" in meta:
+            return NoiseSchedule(**meta["schedule"])
+        return NoiseSchedule(num_train_steps=int(meta["config"]["num_train_steps"]))
+    except (TypeError, ValueError, KeyError) as exc:
+        raise WeightsError(f"the noise schedule of {name} in {directory} is unreadable: {exc}") from exc

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.geometry.bvh import FaceTree, children
+from core.geometry.triangle_tree import FaceTree, children
 from core.geometry.triangle_distance import point_triangle_distance_sq
 
 _FACE_CHUNK = 1 << 13  # point-face distances per kernel call: small enough to stay in cache

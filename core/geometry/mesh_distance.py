@@ -30,7 +30,7 @@ leaf-relative corners (~1e-7 of a leaf's size: 3e-8 m measured for 1 m faces).
 Why not trimesh's proximity/ray queries: without embree they cost ~6 s per 1000 points
 on 80k faces (measured here), and ray parity is wrong where closed parts overlap; this
 module answers 10,000 points on 2 million faces in a few CPU seconds
-(``python -m core.objects.benchmark``). All structures are built on first use.
+(``python -m tools.bench_objects``). All structures are built on first use.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ import numpy as np
 import scipy.spatial
 
 from core.errors import InputError
-from core.geometry.bvh import DEFAULT_LEAF_SIZE, FaceTree, build_face_tree
+from core.geometry.triangle_tree import DEFAULT_LEAF_SIZE, FaceTree, build_face_tree
 from core.geometry.distance_query import leaf_representatives, unsigned_distances
 from core.geometry.topology import orient_pieces
 from core.geometry.validate import MeshReport, validate_mesh

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.geometry.bvh import FaceTree, children
+from core.geometry.triangle_tree import FaceTree, children
 from core.geometry.triangle_distance import triangle_solid_angle
 
 DEFAULT_BETA = 2.0

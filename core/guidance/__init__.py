@@ -13,52 +13,20 @@ N): G itself, plus, where the weights ask for it, a contact penalty (``contact.p
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Protocol
 
 import torch
 
 from core.diffusion.conditions import Conditions
 from core.field.pose import simplified_last_pose, to_object_frame
+from core.guidance.config import GRADIENT_MODES, STEP_RULES, GuidanceConfig
 from core.guidance.contact import ContactConfig, ContactRanked
-
-GRADIENT_MODES = ("x0", "input")
-STEP_RULES = ("polyak", "fixed")
-
-
-@dataclass(frozen=True)
-class GuidanceConfig:
-    """alpha: the step size on normalised x0; gradient: "x0" (cheap) or "input" (paper);
-    min_step / max_step: guide only at training steps k in [min_step, max_step];
-    iterations: gradient steps on x0 per sampler step (the "x0" mode; the "input" mode
-    takes the paper's one step through the denoiser); backtrack: per candidate, a step
-    that does not lower G is refused and that candidate's step size halved (G is a
-    steep quadratic in the root-velocity channels: a fixed step overshoots and can
-    diverge); step: "polyak" scales the gradient by G / |grad G|^2 (Polyak's step for
-    a target energy of 0), so alpha = 2 is the full step to G = 0 along the gradient of
-    a quadratic, whatever the motion's scale; "fixed" is the plain alpha * grad G."""
-
-    alpha: float = 1.0
-    gradient: str = "x0"
-    min_step: int = 0
-    max_step: int = 1000
-    iterations: int = 1   # gradient steps per sampler step ("x0" only: each is one field pass, no denoiser)
-    backtrack: bool = True  # "x0": keep a step only where it lowers G, else halve that candidate's step
-    step: str = "polyak"    # "polyak": alpha * G / |grad G|^2 (scale-free); "fixed": alpha
-
-    def __post_init__(self):
-        if self.gradient not in GRADIENT_MODES:
-            raise ValueError(f"gradient must be one of {GRADIENT_MODES}, got {self.gradient!r}")
-        if not self.alpha >= 0:
-            raise ValueError(f"guidance strength must be >= 0, got {self.alpha}")
-        if self.step not in STEP_RULES:
-            raise ValueError(f"step must be one of {STEP_RULES}, got {self.step!r}")
-        if self.iterations < 1:
-            raise ValueError(f"guidance iterations must be >= 1, got {self.iterations}")
-
+from core.guidance.scores import CandidateScores
+from core.guidance.step import GuidanceStepPolicy
 
 class Guidance(Protocol):
     config: GuidanceConfig
+    policy: GuidanceStepPolicy   # when to guide and how far (``step.py``)
 
     def prepare(self, conditions: Conditions) -> object:
         """Precompute what does not change over the loop (e.g. object tokens)."""
@@ -66,8 +34,9 @@ class Guidance(Protocol):
     def objective(self, states: torch.Tensor, conditions: Conditions, prepared: object) -> torch.Tensor:
         """(B, F, 336) pose states (not normalised) -> (B,) G, differentiable."""
 
-    def score(self, states: torch.Tensor, conditions: Conditions, prepared: object) -> torch.Tensor:
-        """(B, F, 336) final pose states -> (B,) what ranks the candidates (no gradient)."""
+    def rank(self, states: torch.Tensor, conditions: Conditions, prepared: object) -> CandidateScores:
+        """(B, F, 336) final pose states -> the energy G and the score that ranks the
+        candidates (G plus any ranking penalty; no gradient)."""
 
 
 class FieldGuidance:
@@ -76,6 +45,7 @@ class FieldGuidance:
     def __init__(self, field, config: GuidanceConfig = GuidanceConfig(), fps: float = 30.0):
         self.field = field
         self.config = config
+        self.policy = GuidanceStepPolicy(config)
         self.fps = fps
 
     def prepare(self, conditions: Conditions) -> torch.Tensor:
@@ -92,6 +62,10 @@ class FieldGuidance:
         with torch.no_grad():
             return self.objective(states, conditions, prepared)
 
+    def rank(self, states: torch.Tensor, conditions: Conditions, prepared: torch.Tensor) -> CandidateScores:
+        energy = self.score(states, conditions, prepared)
+        return CandidateScores(energy, energy)
+
 
 class SumGuidance:
     """G = sum_i w_i G_i over several guidances (e.g. the learned field plus the
@@ -105,6 +79,7 @@ class SumGuidance:
         if len(self.weights) != len(self.parts) or not self.parts:
             raise ValueError("SumGuidance needs one weight per part and at least one part")
         self.config = config
+        self.policy = GuidanceStepPolicy(config)
 
     def prepare(self, conditions: Conditions) -> tuple:
         return tuple(p.prepare(conditions) for p in self.parts)
@@ -116,6 +91,10 @@ class SumGuidance:
     def score(self, states: torch.Tensor, conditions: Conditions, prepared: tuple) -> torch.Tensor:
         return sum(w * p.score(states, conditions, prep)
                    for w, p, prep in zip(self.weights, self.parts, prepared))
+
+    def rank(self, states: torch.Tensor, conditions: Conditions, prepared: tuple) -> CandidateScores:
+        energy = self.score(states, conditions, prepared)
+        return CandidateScores(energy, energy)
 
 
 def interaction_guidance(field, config: GuidanceConfig, anchor_field=None, anchor_weight: float = 0.0,

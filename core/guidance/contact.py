@@ -31,8 +31,13 @@ import numpy as np
 import scipy.spatial
 import torch
 
+from core.body.skinning import skin
+from core.body.template import DEFAULT_SHAPE, load_body_shape
 from core.diffusion.conditions import Conditions
 from core.field.pose import to_object_frame
+from core.guidance.scores import CandidateScores
+from core.motion.recovery import last_pose_from_states
+from core.skeleton import Skeleton
 
 
 @dataclass(frozen=True)
@@ -59,18 +64,9 @@ def last_frame_gaps(states: torch.Tensor, conditions: Conditions, fps: float = 3
     The motion is recovered as the sampler's output is (``motion_from_pose_state`` with
     the skeleton: the root rotation reconciled), the body is the default template fitted
     to each candidate's skeleton (``conditions.offsets``)."""
-    from core.body.skinning import skin
-    from core.body.template import DEFAULT_SHAPE, load_body_shape
-    from core.motion.pose_state import motion_from_pose_state, root_path_from_pose_state
-    from core.skeleton import Skeleton
-
     with torch.no_grad():
         offsets = conditions.offsets.double()
-        states = states.double()
-        # rotations are recovered frame by frame: the last frame's alone; the root path
-        # integrates every frame's velocity
-        rot = motion_from_pose_state(states[:, -1:], fps, offsets)[0][:, 0]
-        root = root_path_from_pose_state(states, fps)[:, -1]
+        rot, root = last_pose_from_states(states, offsets, fps)
         gaps = np.empty(states.shape[0])
         for i in range(states.shape[0]):
             body = load_body_shape(DEFAULT_SHAPE, Skeleton(offsets[i].numpy().copy()))
@@ -99,15 +95,22 @@ class ContactRanked:
     def config(self):
         return self.guidance.config
 
+    @property
+    def policy(self):
+        return self.guidance.policy
+
     def prepare(self, conditions: Conditions):
         return self.guidance.prepare(conditions)
 
     def objective(self, states: torch.Tensor, conditions: Conditions, prepared) -> torch.Tensor:
         return self.guidance.objective(states, conditions, prepared)
 
-    def score(self, states: torch.Tensor, conditions: Conditions, prepared) -> torch.Tensor:
+    def rank(self, states: torch.Tensor, conditions: Conditions, prepared) -> CandidateScores:
         field = self.guidance.score(states, conditions, prepared)
         if self.contact.weight == 0:
-            return field
+            return CandidateScores(field, field)
         penalty = contact_penalty(last_frame_gaps(states, conditions, self.fps), self.contact)
-        return field + torch.as_tensor(penalty, dtype=field.dtype)
+        return CandidateScores(field, field + torch.as_tensor(penalty, dtype=field.dtype))
+
+    def score(self, states: torch.Tensor, conditions: Conditions, prepared) -> torch.Tensor:
+        return self.rank(states, conditions, prepared).score

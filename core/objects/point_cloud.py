@@ -1,13 +1,21 @@
-"""Area-weighted, seeded surface samples: the object point cloud the models condition on."""
+"""Area-weighted, seeded surface samples: the one point sampler, for the object point
+cloud the models condition on (training data and sampling alike) and for the metrics.
+
+The models see ``MODEL_POINT_COUNT`` points of an object: the generation path samples
+that many from the mesh; a dataset stores ``DEFAULT_POINT_COUNT`` (the paper's 5,000) per
+object and training reads the first ``MODEL_POINT_COUNT`` of them, which are themselves a
+uniform sample (every point is drawn independently).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
 from core.errors import InputError, MeshError
-from core.objects.seeding import Seed, uniform01
+from core.objects.seeding import Seed, numpy_rng
 
-DEFAULT_POINT_COUNT = 5000  # the paper's object point cloud
+DEFAULT_POINT_COUNT = 5000  # the paper's object point cloud (what a dataset stores per object)
+MODEL_POINT_COUNT = 1024    # the points the denoiser and the field condition on
 
 
 def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -27,33 +35,34 @@ def sample_surface(weights: np.ndarray, count: int, *, seed: Seed) -> tuple[np.n
 
     ``weights``: (F,) non-negative face areas (or anything proportional). Returns ``face_index``
     (count,) int64 and ``barycentric`` (count, 3) float64 (rows sum to 1), so the same
-    samples can be placed on any affine image of the mesh. One (count, 3) block of
-    uniforms is drawn: column 0 picks the face, columns 1-2 the point (sqrt trick).
+    samples can be placed on any affine image of the mesh. Draws, from one numpy
+    Generator (``numpy_rng(seed)``): the faces, then u, then v (a point u, v in the unit
+    square folded into the triangle).
     """
     areas = np.asarray(weights, dtype=np.float64)
     if isinstance(count, (bool, np.bool_)) or not isinstance(count, (int, np.integer)) or count < 0:
         raise InputError(f"count must be a non-negative int; got {count!r}.")
     if areas.ndim != 1 or not np.isfinite(areas).all() or (areas < 0).any():
         raise InputError("Face weights must be a 1-D array of finite, non-negative numbers.")
-    cumulative = np.cumsum(areas)
-    total = cumulative[-1] if cumulative.size else 0.0
+    total = areas.sum() if areas.size else 0.0
     if not np.isfinite(total) or total <= 0:
         raise MeshError("The mesh has no surface area to sample points from.")
-    u = uniform01(seed, (int(count), 3))
-    face = np.searchsorted(cumulative, u[:, 0] * total, side="right")
-    face = np.minimum(face, areas.size - 1)  # u * total can round up to total
-    r1 = np.sqrt(u[:, 1])
-    bary = np.stack([1.0 - r1, r1 * (1.0 - u[:, 2]), r1 * u[:, 2]], axis=1)
-    return face.astype(np.int64), bary
+    rng = numpy_rng(seed)
+    face = rng.choice(areas.size, size=int(count), p=areas / total)
+    u, v = rng.random(int(count)), rng.random(int(count))
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    return face.astype(np.int64), np.stack([1.0 - u - v, u, v], axis=1)
 
 
 def points_from_barycentric(vertices: np.ndarray, faces: np.ndarray, face_index: np.ndarray,
                             barycentric: np.ndarray) -> np.ndarray:
-    """(V, 3), (F, 3), (N,), (N, 3) -> (N, 3) float64 points on the faces."""
+    """(V, 3), (F, 3), (N,), (N, 3) -> (N, 3) float64 points on the faces
+    (a + b1 (b - a) + b2 (c - a): the first coordinate is implied)."""
     v = np.asarray(vertices, dtype=np.float64)
-    tri = np.asarray(faces)[face_index]
-    return (barycentric[:, 0:1] * v[tri[:, 0]] + barycentric[:, 1:2] * v[tri[:, 1]]
-            + barycentric[:, 2:3] * v[tri[:, 2]])
+    tri = v[np.asarray(faces)[face_index]]
+    return (tri[:, 0] + barycentric[:, 1:2] * (tri[:, 1] - tri[:, 0])
+            + barycentric[:, 2:3] * (tri[:, 2] - tri[:, 0]))
 
 
 def sample_surface_points(vertices, faces, count: int = DEFAULT_POINT_COUNT, *, seed: Seed,

@@ -1,0 +1,58 @@
+"""What a weights folder holds for one action: the denoiser and its noise schedule, the
+interaction field, the start pose and the settings -- loaded once, hash-checked."""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from pathlib import Path
+
+from torch import nn
+
+from core.diffusion.denoiser import Denoiser
+from core.diffusion.schedule import NoiseSchedule
+from core.diffusion.start_pose import StartPose, load_start_pose
+from core.diffusion.weights import load_denoiser, load_schedule
+from core.errors import InputError
+from core.field.weights import load_field
+from core.generate.settings import GenerationSettings
+from core.guidance import interaction_guidance
+
+WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
+ACTIONS = ("sit", "lift")
+
+
+@dataclass(frozen=True)
+class InteractionModels:
+    denoiser: Denoiser
+    field: nn.Module
+    start_pose: StartPose
+    settings: GenerationSettings
+    schedule: NoiseSchedule = NoiseSchedule()
+    anchor_field: nn.Module | None = None   # the nearest-anchor field, when settings.anchor_weight > 0
+
+    def guidance(self, settings: GenerationSettings | None = None, field: nn.Module | None = None):
+        """The guidance these weights (and ``settings``, default theirs) ask for
+        (``core.guidance.interaction_guidance``); ``field`` replaces the learned field
+        (the evaluation's ablations)."""
+        s = settings or self.settings
+        anchor_field = self.anchor_field if s.anchor_weight > 0 else None
+        return interaction_guidance(self.field if field is None else field, s.guidance_config(), anchor_field,
+                                    s.anchor_weight, contact=s.contact())
+
+
+def weights_folder(action: str, weights_dir: str | None = None) -> Path:
+    if action not in ACTIONS:
+        raise InputError(f"action must be 'sit' or 'lift', got {action!r}")
+    return Path(weights_dir) if weights_dir else WEIGHTS_DIR / action
+
+
+@functools.lru_cache(maxsize=4)
+def load_models(action: str, weights_dir: str | None = None, field_name: str = "field") -> InteractionModels:
+    """The denoiser, its schedule, the field, the start pose and the settings of an
+    action (hash-checked, cached)."""
+    folder = weights_folder(action, weights_dir)
+    settings = GenerationSettings.read(folder)
+    anchor_field = load_field(folder, "field_nearest_anchor") if settings.anchor_weight > 0 else None
+    return InteractionModels(load_denoiser(folder), load_field(folder, field_name), load_start_pose(folder), settings,
+                             load_schedule(folder), anchor_field)

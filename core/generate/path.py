@@ -1,0 +1,64 @@
+"""THE generation path: request -> conditions -> the one sampler (classifier-free
+guidance, guidance) -> ranking -> recovery, world frame. The Blender add-on, the batch
+runner, the preview, ``python -m core sample``, the demo and the evaluation all call it.
+
+    request = GenerationRequest(action="sit", vertices=V, faces=T, start_xy=(2.0, -1.0), facing_deg=90.0)
+    result = generate_interaction(request, progress=lambda done, total: True)
+    result.motions[result.best]            # a Motion in the world frame, 30 fps
+
+or, for a modal operator that runs a few sampler steps per timer tick::
+
+    loop = generate_interaction_steps(request)
+    ... next(loop) per step (SamplerStep) ...; StopIteration.value is the GenerationResult
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Generator
+
+import numpy as np
+import torch
+
+from core.diffusion.cfg import ClassifierFreeGuidance
+from core.diffusion.sampler import SamplerStep, run_to_end, sample_guided_steps
+from core.diffusion.schedule import SamplingPlan
+from core.generate.models import InteractionModels, load_models
+from core.generate.request import GenerationRequest, GenerationResult
+from core.generate.scene import prepare_scene
+from core.generate.settings import GenerationSettings
+from core.motion.recovery import motions_from_states
+
+
+def sampling_plan(settings: GenerationSettings, models: InteractionModels) -> SamplingPlan:
+    """The plan the settings ask for, on the denoiser's own noise schedule."""
+    if settings.ancestral:
+        return SamplingPlan.ancestral(models.schedule)
+    return SamplingPlan.ddim(models.schedule, steps=settings.steps)
+
+
+def generate_interaction_steps(
+    request: GenerationRequest, models: InteractionModels | None = None, field: torch.nn.Module | None = None,
+) -> Generator[SamplerStep, None, GenerationResult]:
+    """The stepping form: yields after every sampler step, returns the result.
+    ``field`` replaces the weights' learned field (the evaluation's ablations)."""
+    models = models or load_models(request.action, request.weights_dir)
+    scene = prepare_scene(request, models)
+    settings = models.settings.overridden_by(request)
+    guidance = models.guidance(settings, field)
+    generator = torch.Generator().manual_seed(request.seed)
+    result = yield from sample_guided_steps(
+        models.denoiser, scene.conditions, sampling_plan(settings, models), guidance,
+        ClassifierFreeGuidance(settings.cfg), request.num_samples, generator,
+    )
+    motions = tuple(scene.world_from_person.apply_motion(m) for m in motions_from_states(result.states, scene.skeleton))
+    return GenerationResult(motions, result.scores.numpy().astype(np.float64), result.best, scene.fronts,
+                            result.energies.numpy().astype(np.float64), scene.world_from_objects)
+
+
+def generate_interaction(
+    request: GenerationRequest,
+    progress: Callable[[int, int], bool | None] | None = None,
+    models: InteractionModels | None = None,
+) -> GenerationResult:
+    """Generate candidates; ``progress(done, total)`` after every step, False cancels."""
+    return run_to_end(generate_interaction_steps(request, models), progress)

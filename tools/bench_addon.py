@@ -1,0 +1,295 @@
+"""Figures of the Blender add-on on the bpy 4.5 wheel (headless), with the REAL generator.
+
+    OMP_NUM_THREADS=1 .venv/bin/python tools/bench_addon.py [--per-side 578] [--json]
+
+Prints, one line each:
+
+1. enabling the extension: ``import bpy``, then ``import nifty_blender`` +
+   ``register()``, in a fresh process, and whether torch or core got imported by it;
+2. Generate Sit with the panel's defaults (10 candidates, 10 steps) on the NIFTY
+   character and a library chair: the first press (loads torch and the weights) and a
+   second one;
+3. a preview refresh after a slider move (Guidance 1.0 -> 1.5 with Auto Preview on):
+   from the debounced regeneration's start to the refreshed preview, driving
+   ``preview.tick`` the way its timer does (a 0.08 s budget per tick; the timer's
+   0.02 s gaps between ticks are added as the wall time it would take in Blender);
+4. a 2-million-face target (a box of 6 x per-side^2 quads, stool-sized; 4 million
+   triangles): building it, gathering the inputs (mesh conversion included) and a whole
+   Generate Sit, each with its time and its peak memory (RSS high-water mark, reset
+   before each step where Linux allows it).
+
+``add_big_box`` is shared with tests/test_addon_bigmesh.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+# --------------------------------------------------------------------------------------
+# A big target, fast: numpy arrays -> foreach_set (no Python loop over faces)
+
+
+def big_box_arrays(per_side: int, size=(0.5, 0.5, 0.45)) -> tuple[np.ndarray, np.ndarray]:
+    """A closed box (six grids of per_side x per_side quads, outward normals, its base
+    centred on the origin): vertices (V, 3) float32, quads (6 per_side^2, 4) int32."""
+    n = int(per_side)
+    u = np.linspace(0.0, 1.0, n + 1)
+    gu, gv = (g.ravel() for g in np.meshgrid(u, u, indexing="ij"))
+    sides = (((0, 0, 0), (0, 1, 0), (1, 0, 0)),   # bottom, -z
+             ((0, 0, 1), (1, 0, 0), (0, 1, 0)),   # top, +z
+             ((0, 0, 0), (1, 0, 0), (0, 0, 1)),   # -y
+             ((0, 1, 0), (0, 0, 1), (1, 0, 0)),   # +y
+             ((0, 0, 0), (0, 0, 1), (0, 1, 0)),   # -x
+             ((1, 0, 0), (0, 1, 0), (0, 0, 1)))   # +x
+    verts = np.concatenate([np.asarray(o, float) + gu[:, None] * np.asarray(a, float) + gv[:, None] * np.asarray(b, float)
+                            for o, a, b in sides])
+    verts = verts * np.asarray(size) - np.array([size[0] / 2, size[1] / 2, 0.0])
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    base = (i * (n + 1) + j).ravel()
+    quad = np.stack([base, base + n + 1, base + n + 2, base + 1], axis=1)
+    quads = np.concatenate([quad + k * (n + 1) ** 2 for k in range(6)])
+    return verts.astype(np.float32), quads.astype(np.int32)
+
+
+def add_big_box(bpy, name: str = "Big Box", per_side: int = 578, location=(0.0, 1.6, 0.0), rotation_z: float = 0.0):
+    """Link a big box mesh object into the scene (per_side 578: 2,004,504 quads)."""
+    verts, quads = big_box_arrays(per_side)
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(len(verts))
+    mesh.vertices.foreach_set("co", verts.ravel())
+    mesh.loops.add(quads.size)
+    mesh.loops.foreach_set("vertex_index", quads.ravel())
+    mesh.polygons.add(len(quads))
+    mesh.polygons.foreach_set("loop_start", np.arange(0, quads.size, 4, dtype=np.int32))
+    mesh.update(calc_edges=True)
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.collection.objects.link(obj)
+    obj.location = location
+    obj.rotation_euler = (0.0, 0.0, rotation_z)
+    return obj
+
+
+# --------------------------------------------------------------------------------------
+# Memory
+
+
+def reset_peak_rss() -> bool:
+    """Reset this process's RSS high-water mark (Linux: /proc/self/clear_refs, 5)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def peak_rss_mb() -> float:
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def rss_mb() -> float:
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float("nan")
+
+
+class Step:
+    """Time and peak RSS of a block: with Step() as s: ...; s.seconds, s.peak_mb."""
+
+    def __enter__(self):
+        self.reset = reset_peak_rss()
+        self.rss_before = rss_mb()
+        self.t0 = time.perf_counter()
+        return self
+
+    def __exit__(self, *exc):
+        self.seconds = time.perf_counter() - self.t0
+        self.peak_mb = peak_rss_mb()
+        self.rss_after = rss_mb()
+        return False
+
+    def figure(self) -> dict:
+        return {"seconds": round(self.seconds, 3), "peak_rss_mb": round(self.peak_mb), "rss_before_mb": round(self.rss_before),
+                "rss_after_mb": round(self.rss_after), "peak_is_since_start_of_step": self.reset}
+
+
+# --------------------------------------------------------------------------------------
+# The figures
+
+_ENABLE = (
+    "import os, sys, time\n"
+    "t = time.perf_counter()\n"
+    "import bpy\n"
+    "t_bpy = time.perf_counter() - t\n"
+    f"sys.path.insert(0, {str(REPO)!r})\n"
+    "t = time.perf_counter()\n"
+    "import nifty_blender\n"
+    "nifty_blender.register()\n"
+    "t_reg = time.perf_counter() - t\n"
+    "core = any(m == 'core' or m.startswith('core.') for m in sys.modules)\n"
+    "print(repr((t_bpy, t_reg, 'torch' in sys.modules, core)))\n"
+    "sys.stdout.flush(); os._exit(0)\n"
+)
+
+
+def enable_figures() -> dict:
+    out = subprocess.run([sys.executable, "-c", _ENABLE], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "NIFTY_GENERATOR": "nifty"})
+    if out.returncode != 0:
+        raise RuntimeError(out.stderr[-2000:])
+    import ast
+
+    t_bpy, t_reg, torch_loaded, core_loaded = ast.literal_eval(out.stdout.strip().splitlines()[-1])
+    return {"import_bpy_s": round(t_bpy, 3), "register_s": round(t_reg, 4), "torch_imported": torch_loaded,
+            "core_imported": core_loaded}
+
+
+def _generate_sit(bpy) -> float:
+    t = time.perf_counter()
+    result = bpy.ops.nifty.generate_sit()
+    if result != {"FINISHED"}:
+        raise RuntimeError(f"Generate Sit returned {result}")
+    return time.perf_counter() - t
+
+
+def preview_refresh(bpy) -> dict:
+    """A slider move -> the debounced regeneration, ticked like the timer does."""
+    from nifty_blender import preview
+
+    context = bpy.context
+    s = context.scene.nifty
+    before = preview.get()
+    assert before is not None and s.auto_preview
+    s.guidance = 1.5  # the update callback schedules the regeneration (0.8 s pause)
+    assert preview.DEBOUNCE.due is not None, "moving the slider did not schedule a regeneration"
+    due = preview.DEBOUNCE.due
+    ticks, t0 = 0, time.perf_counter()
+    wait = preview.tick(context, now=due)  # the first tick after the pause: starts the job
+    ticks += 1
+    while wait is not None:
+        wait = preview.tick(context)
+        ticks += 1
+    compute = time.perf_counter() - t0
+    if bpy.app.timers.is_registered(preview._timer):
+        bpy.app.timers.unregister(preview._timer)
+    after = preview.get()
+    assert after is not None and after is not before and after.job is not before.job, preview.STORE.message
+    return {"compute_s": round(compute, 3), "ticks": ticks,
+            "wall_in_blender_s": round(compute + (ticks - 1) * preview.TICK_INTERVAL_S, 3),
+            "plus_debounce_pause_s": preview.REGEN_DELAY_S, "candidates": after.num_candidates}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--per-side", type=int, default=578, help="quads per box side and row (578: 2.0 M faces)")
+    p.add_argument("--json", action="store_true", help="also print all figures as one JSON line")
+    args = p.parse_args(argv)
+    os.environ["NIFTY_GENERATOR"] = "nifty"  # the product's generator, whatever the caller set
+    figures = {"omp_num_threads": os.environ.get("OMP_NUM_THREADS"), "cpu_count": os.cpu_count()}
+
+    figures["enable"] = e = enable_figures()
+    print(f"enable: import bpy {e['import_bpy_s']:.2f} s; import nifty_blender + register() {e['register_s'] * 1000:.0f} ms; "
+          f"torch imported: {e['torch_imported']}, core imported: {e['core_imported']}", flush=True)
+
+    import bpy
+
+    sys.path.insert(0, str(REPO))
+    sys.path.insert(0, str(REPO / "tools"))
+    bpy.ops.wm.read_factory_settings(use_empty=True)  # the only reset in this process
+    import nifty_blender
+    from nifty_blender import bridge
+
+    nifty_blender.register()
+    scene = bpy.context.scene
+    scene.render.fps, scene.render.fps_base = 30, 1.0
+    bpy.ops.nifty.add_character()
+    rig = bpy.context.active_object
+    scene.cursor.location = (0.0, 1.5, 0.0)
+    bpy.ops.nifty.add_object(kind="chair")
+    chair = bpy.context.active_object
+    chair.rotation_euler = (0.0, 0.0, np.pi)
+    s = scene.nifty
+    s.target, s.character = chair, rig  # everything else at the panel's defaults
+    torch_before = "torch" in sys.modules  # Add NIFTY Character's body (core.body) imports it
+    cold = _generate_sit(bpy)
+    warm = _generate_sit(bpy)
+    figures["generate_sit_chair"] = {"first_s": round(cold, 2), "second_s": round(warm, 2), "candidates": s.candidates,
+                                     "steps": s.steps, "faces": len(chair.data.polygons),
+                                     "torch_already_imported": torch_before}
+    loads = "the weights; torch was already imported by Add NIFTY Character" if torch_before else "torch and the weights"
+    print(f"Generate Sit (NIFTY character + library chair, {s.candidates} candidates x {s.steps} steps, real model): "
+          f"first press {cold:.2f} s (loads {loads}), second {warm:.2f} s", flush=True)
+    with Step() as st:
+        bridge.gather_inputs(bpy.context, s, "sit")
+    figures["gather_inputs_chair"] = st.figure()
+
+    figures["preview_refresh"] = r = preview_refresh(bpy)
+    print(f"preview refresh after a slider move: {r['compute_s']:.2f} s of sampling in {r['ticks']} timer ticks, "
+          f"{r['wall_in_blender_s']:.2f} s with the timer's gaps (after the {r['plus_debounce_pause_s']} s pause)", flush=True)
+    s.guidance = 1.0
+    from nifty_blender import preview
+
+    preview.cancel_regenerate()
+
+    with Step() as st:
+        big = add_big_box(bpy, "Big Box", args.per_side, location=(0.0, 1.6, 0.0), rotation_z=np.pi)
+        bpy.context.view_layer.update()
+    faces, verts = len(big.data.polygons), len(big.data.vertices)
+    figures["big_build"] = {**st.figure(), "faces": faces, "vertices": verts}
+    print(f"2M target: built {faces:,} quads / {verts:,} vertices in {st.seconds:.2f} s (peak RSS {st.peak_mb:.0f} MB)",
+          flush=True)
+    chair.hide_set(True)
+    s.target = big
+    with Step() as st:
+        verts_w, tris = bridge.mesh_world_arrays(big, bpy.context.evaluated_depsgraph_get())
+    figures["big_mesh_world_arrays"] = {**st.figure(), "triangles": len(tris)}
+    del verts_w, tris
+    with Step() as st:
+        inputs = bridge.gather_inputs(bpy.context, s, "sit")
+    figures["big_gather_inputs"] = {**st.figure(), "triangles": len(inputs.faces)}
+    print(f"2M target: mesh conversion {figures['big_mesh_world_arrays']['seconds']:.2f} s; gather inputs "
+          f"{st.seconds:.2f} s, {len(inputs.faces):,} triangles, peak RSS {st.peak_mb:.0f} MB "
+          f"(from {st.rss_before:.0f} MB)", flush=True)
+    del inputs
+    with Step() as st:
+        _generate_sit(bpy)
+    figures["big_generate_sit"] = st.figure()
+    print(f"2M target: Generate Sit (defaults, front Auto) {st.seconds:.2f} s, peak RSS {st.peak_mb:.0f} MB "
+          f"(from {st.rss_before:.0f} MB; reset of the peak: {st.reset})", flush=True)
+    action = rig.animation_data.action
+    print(f"  keyed '{action.name}', frames {int(action.frame_range[0])}-{int(action.frame_range[1])}", flush=True)
+    if args.json:
+        print(json.dumps(figures))
+    return 0
+
+
+if __name__ == "__main__":
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)  # bpy 4.5 can deadlock in its exit handlers (see tests/conftest.py)
