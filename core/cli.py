@@ -13,12 +13,11 @@ from core.errors import NiftyError
 
 
 # Sub-command modules, in the order --help lists them (the pipeline's order).
-COMMAND_MODULES = ("mocap", "data", "data_report", "train", "sample", "eval", "metrics", "demo")
+COMMAND_MODULES = ("mocap", "prior", "data", "data_report", "train", "sample", "eval", "metrics", "demo")
 
 
 def build_parser() -> argparse.ArgumentParser:
     import importlib
-    import importlib.util
 
     parser = argparse.ArgumentParser(prog="python -m core", description="NIFTY for Blender: the core pipeline.")
     sub = parser.add_subparsers(dest="command", metavar="command")

@@ -114,7 +114,7 @@ def test_conditions_validate_and_expand():
 def test_loss_decreases_when_overfitting_a_tiny_set():
     shard = tiny_shard(n=4)
     model = tiny_denoiser(shard=shard).train()
-    abar = NoiseSchedule().alphas_cumprod().float()
+    schedule = NoiseSchedule()
     x0 = model.normalize(torch.from_numpy(shard.states))
     cond = conditions_from_shard(shard, range(4))
     opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
@@ -122,7 +122,7 @@ def test_loss_decreases_when_overfitting_a_tiny_set():
     losses = []
     for _ in range(60):
         k = torch.randint(0, 1000, (4,), generator=g)
-        loss = denoiser_loss(model, x0, k, torch.randn(x0.shape, generator=g), abar, cond, torch.zeros(4, dtype=torch.bool))
+        loss = denoiser_loss(model, x0, k, torch.randn(x0.shape, generator=g), schedule, cond, torch.zeros(4, dtype=torch.bool))
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -128,5 +128,5 @@ def test_the_shipped_models_rank_with_contact(action):
     from core.generate import load_models
 
     models = load_models(action)
-    assert models.defaults.contact_weight > 0
-    assert isinstance(models.guidance(GuidanceConfig()), ContactRanked)
+    assert models.settings.contact_weight > 0
+    assert isinstance(models.guidance(), ContactRanked)

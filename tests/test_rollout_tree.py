@@ -150,7 +150,7 @@ def test_dataset_is_deterministic_resumable_and_loads(tmp_path):
 def test_data_report_counts_empty_trees_and_why(tmp_path):
     """Trees pruned to nothing still count as units, with their prune reasons; a dataset
     of only empty trees gets a report, not an error."""
-    from core.commands.data_report import main as report_main
+    from core.cli import main as cli_main
     from core.factory.rollout.report import data_report
 
     _dataset(tmp_path / "mixed")
@@ -163,7 +163,7 @@ def test_data_report_counts_empty_trees_and_why(tmp_path):
     from core.factory.mocap.dataset import default_mocap_dir
 
     if default_mocap_dir() is not None:   # the command compares with real CMU walking
-        assert report_main([str(tmp_path / "empty"), "--json", "--plots", str(tmp_path / "plots")]) == 0
+        assert cli_main(["data-report", str(tmp_path / "empty"), "--json", "--plots", str(tmp_path / "plots")]) == 0
         assert not (tmp_path / "plots").exists() or not list((tmp_path / "plots").iterdir())
 
 

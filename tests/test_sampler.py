@@ -9,7 +9,10 @@ from core.diffusion.conditions import conditions_from_shard
 from core.diffusion.sampler import SamplerError, sample_guided, sample_guided_steps
 from core.diffusion.schedule import SamplingPlan
 from core.errors import CancelledError
+from core.diffusion.cfg import ClassifierFreeGuidance
 from core.guidance import FieldGuidance, GuidanceConfig
+from core.guidance.scores import CandidateScores
+from core.guidance.step import GuidanceStepPolicy
 
 from test_diffusion_helpers import tiny_denoiser, tiny_shard
 
@@ -37,14 +40,20 @@ class RootTargetGuidance:
         end = root_path_from_pose_state(states, 30.0)[:, -1, :2]
         return (end - torch.tensor([0.0, 2.0])).pow(2).sum(-1)
 
-    def score(self, states, conditions, prepared):
+    @property
+    def policy(self):
+        return GuidanceStepPolicy(self.config)
+
+    def rank(self, states, conditions, prepared):
         with torch.no_grad():
-            return self.objective(states, conditions, prepared)
+            g = self.objective(states, conditions, prepared)
+        return CandidateScores(g, g)
 
 
 def _run(model, cond, seed=0, **kw):
     args = dict(plan=SamplingPlan.ddim(steps=5), guidance=None, cfg_scale=1.0, num_samples=3)
     args.update(kw)
+    args["cfg"] = ClassifierFreeGuidance(args.pop("cfg_scale"))
     return sample_guided(model, cond, generator=torch.Generator().manual_seed(seed), **args)
 
 
@@ -66,7 +75,7 @@ def test_ancestral_plan_runs_and_is_seeded(setup):
 
 def test_stepping_generator_yields_every_step(setup):
     model, cond = setup
-    loop = sample_guided_steps(model, cond, SamplingPlan.ddim(steps=4), None, 1.0, 2, torch.Generator().manual_seed(0))
+    loop = sample_guided_steps(model, cond, SamplingPlan.ddim(steps=4), None, ClassifierFreeGuidance(1.0), 2, torch.Generator().manual_seed(0))
     steps = []
     while True:
         try:
@@ -139,7 +148,7 @@ def test_guidance_lowers_the_objective_and_ranks_candidates(setup, gradient):
 
 
 def test_backtracking_never_raises_the_objective(setup):
-    from core.diffusion.sampler import descend_x0
+    from core.guidance.step import descend_x0
 
     model, cond = setup
     target = torch.tensor([0.0, 2.0])

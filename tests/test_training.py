@@ -15,7 +15,10 @@ import pytest
 import torch
 
 from core.factory.training.denoiser import TrainConfig, train_denoiser
-from core.diffusion.weights import load_denoiser, load_field, save_component
+from core.diffusion.schedule import NoiseSchedule
+from core.diffusion.weights import load_denoiser, load_schedule, save_denoiser
+from core.field.weights import load_field
+from core.weights_store import save_component
 from core.errors import InputError, MeshError, WeightsError
 
 from test_diffusion_helpers import tiny_config, tiny_denoiser, tiny_shard
@@ -65,7 +68,7 @@ def test_torchrun_two_processes_match_one_process_with_the_whole_batch(tmp_path)
 
 @pytest.fixture()
 def weights_dir(tmp_path):
-    from core.diffusion.start_pose import StartPose
+    from core.factory.training.start_pose import start_pose_from_shard
     from core.field.model import FieldConfig, InteractionField
 
     shard = tiny_shard()
@@ -74,7 +77,7 @@ def weights_dir(tmp_path):
     torch.manual_seed(0)
     field = InteractionField(FieldConfig(d_model=32, layers=1))
     save_component(tmp_path, "field", field, "field", field.config)
-    save_component(tmp_path, "start_pose", StartPose.from_shard(shard), "start_pose", None)
+    save_component(tmp_path, "start_pose", start_pose_from_shard(shard), "start_pose", None)
     return tmp_path
 
 
@@ -84,6 +87,13 @@ def test_weights_roundtrip_and_hash_checks(weights_dir):
     for (k, a), b in zip(model.state_dict().items(), ref.state_dict().values()):
         assert torch.equal(a, b), k
     assert load_field(weights_dir).config.d_model == 32
+    # a folder written before the schedule was saved: the cosine schedule of the config
+    assert load_schedule(weights_dir) == NoiseSchedule(model.config.num_train_steps)
+    other = NoiseSchedule(num_train_steps=model.config.num_train_steps, cosine_offset=0.02)
+    save_denoiser(weights_dir / "again", model, other)
+    assert load_schedule(weights_dir / "again") == other  # saved beside the weights, read back
+    with pytest.raises(ValueError):
+        save_denoiser(weights_dir / "again", model, NoiseSchedule(num_train_steps=10))
 
     path = weights_dir / "denoiser.pt"
     data = path.read_bytes()
@@ -147,13 +157,13 @@ def test_generate_rejects_bad_scale_and_far_start(weights_dir):
 def test_sample_command_writes_the_motion_format(weights_dir, tmp_path):
     import trimesh
 
-    from core.commands.sample import main
+    from core.cli import main as cli_main
     from core.motion.motion import load_motion_npz
 
     v, f = _box()
     trimesh.Trimesh(v, f, process=False).export(tmp_path / "chair.obj")
     out = tmp_path / "m.npz"
-    rc = main(["--action", "sit", "--mesh", str(tmp_path / "chair.obj"), "--samples", "2", "--steps", "2",
+    rc = cli_main(["sample", "--action", "sit", "--mesh", str(tmp_path / "chair.obj"), "--samples", "2", "--steps", "2",
                "--start", "1", "0", "--facing", "0", "--weights", str(weights_dir), "--out", str(out),
                "--bvh", str(tmp_path / "m.bvh")])
     assert rc == 0
@@ -162,45 +172,49 @@ def test_sample_command_writes_the_motion_format(weights_dir, tmp_path):
     assert (tmp_path / "m.bvh").stat().st_size > 1000
     big = tmp_path / "big.obj"
     trimesh.Trimesh(v * 100, f, process=False).export(big)
-    assert main(["--action", "sit", "--mesh", str(big), "--weights", str(weights_dir), "--out", str(out)]) == 1
+    assert cli_main(["sample", "--action", "sit", "--mesh", str(big), "--weights", str(weights_dir), "--out", str(out)]) == 1
 
 
 def test_tiny_evaluation_with_the_paper_metrics(weights_dir, tmp_path):
-    from core.commands.eval import main as eval_main
+    from core.cli import main as cli_main
     from core.generate import load_models
-    from core.factory.evaluation.protocol import EvalSettings, evaluate_scenes, summary_row
+    from dataclasses import replace
+
+    from core.factory.evaluation.protocol import EvalRun, evaluate_scenes, summary_row
     from core.factory.evaluation.scenes import scenes_from_library
 
-    models = load_models("sit", str(weights_dir))
+    loaded = load_models("sit", str(weights_dir))
+    models = replace(loaded, settings=replace(loaded.settings, steps=2, guidance=0.1, guidance_iterations=1,
+                                                           contact_weight=0.0))
     skel_offsets = tiny_shard().offsets[0]
     scenes = scenes_from_library("sit", 2, tiny_shard().states[0, 0], skel_offsets, seed=0)
-    settings = EvalSettings(samples=3, steps=2, alpha=0.1, scenes_per_batch=1)
-    results = evaluate_scenes(models.denoiser, models.field, scenes, "sit", settings)
+    run = EvalRun(samples=3)
+    results = evaluate_scenes(models, scenes, "sit", run)
     best, first = summary_row(results, "best"), summary_row(results, "first")
     assert best["num_motions"] == 2 and 0 <= best["pct_d2o_within_2cm"] <= 100 and best["d2o_p95_m"] >= 0
     assert best["G"] <= first["G"] + 1e-6
-    again = evaluate_scenes(models.denoiser, models.field, scenes, "sit", settings)
+    again = evaluate_scenes(models, scenes, "sit", run)
     assert [r.best for r in again] == [r.best for r in results]  # seeded
     import contextlib
     import io
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        assert eval_main(["--action", "sit", "--scenes", "1", "--samples", "2", "--steps", "2", "--weights",
+        assert cli_main(["eval", "--action", "sit", "--scenes", "1", "--samples", "2", "--steps", "2", "--weights",
                           str(weights_dir), "--json"]) == 0
     rows = json.loads(buf.getvalue())["rows"]
     assert set(rows) == {"NIFTY (guided, best of N)", "guided, first candidate", "unguided (Cond. MDM)"}
 
     # ranked with the contact penalty: the same candidates, and the field-alone pick is
     # exactly the plain ranking's
-    ranked = evaluate_scenes(models.denoiser, models.field, scenes, "sit",
-                             EvalSettings(samples=3, steps=2, alpha=0.1, scenes_per_batch=1, contact_weight=1000.0))
+    ranked = evaluate_scenes(replace(models, settings=replace(models.settings, contact_weight=1000.0)), scenes, "sit",
+                             run)
     assert [r.first for r in ranked] == [r.first for r in results]
     assert [r.field_best for r in ranked] == [r.best for r in results]
     assert all(r.field_best is None for r in results)
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        assert eval_main(["--action", "sit", "--scenes", "1", "--samples", "2", "--steps", "2", "--weights",
+        assert cli_main(["eval", "--action", "sit", "--scenes", "1", "--samples", "2", "--steps", "2", "--weights",
                           str(weights_dir), "--contact-weight", "1000", "--no-unguided", "--json"]) == 0
     out = json.loads(buf.getvalue())
     assert out["settings"]["contact_weight"] == 1000.0

@@ -1,6 +1,6 @@
 """Time and peak memory of point clouds and distance queries on a ~2-million-face mesh.
 
-    python -m tools.bench_objects [--faces 2000000] [--points 10000] [--kind chair]
+    python tools/bench_objects.py [--faces 2000000] [--points 10000] [--kind chair]
 
 The mesh is a library object with every face cut into n x n smaller ones (n picked to
 reach ``--faces``), so it keeps the object's shape and stays watertight. Per step: wall

@@ -12,7 +12,6 @@ import json
 import resource
 import sys
 import time
-from dataclasses import asdict
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -26,7 +25,9 @@ def peak_rss_mb() -> float:
 
 
 def main(argv=None) -> int:
-    from core.factory.evaluation.protocol import EvalSettings, evaluate_scenes, summary_row
+    from dataclasses import replace
+
+    from core.factory.evaluation.protocol import EvalRun, evaluate_scenes, summary_row
     from core.generate import GenerationRequest, generate_interaction, load_models
     from core.factory.data.standin import Box, box_mesh
 
@@ -40,7 +41,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     models = load_models(args.action)
-    d = models.defaults
+    d = models.settings
 
     # 1. the user-facing call, end to end (mesh -> 10 candidates), per scene
     verts, faces = box_mesh([Box((0.0, 0.0, 0.23), (0.45, 0.45, 0.46))])
@@ -58,12 +59,12 @@ def main(argv=None) -> int:
     from core.commands.eval import make_scenes
 
     scenes = make_scenes(args.action, args.scenes, 0, args.data, models)
-    settings = EvalSettings.from_defaults(d, samples=10, scenes_per_batch=1)
-    fast = summary_row(evaluate_scenes(models.denoiser, models.field, scenes, args.action, settings))
+    run = EvalRun(samples=10)
+    fast = summary_row(evaluate_scenes(models, scenes, args.action, run))
     out["defaults_row"] = fast
     if not args.skip_paper:
-        paper_settings = EvalSettings(**{**asdict(settings), "gradient": "input", "ancestral": True})
-        paper = summary_row(evaluate_scenes(models.denoiser, models.field, scenes, args.action, paper_settings))
+        paper_models = replace(models, settings=replace(d, gradient="input", ancestral=True))
+        paper = summary_row(evaluate_scenes(paper_models, scenes, args.action, run))
         out["paper_row"] = paper
         out["paper_over_defaults_time_ratio"] = paper["seconds_per_scene"] / fast["seconds_per_scene"]
     out["peak_rss_mb"] = peak_rss_mb()

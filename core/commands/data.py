@@ -112,14 +112,3 @@ def _run(args: argparse.Namespace) -> int:
           f"{res['sequences']} sequences, {res['sequences'] / max(minutes, 1e-9):.0f} sequences/minute "
           f"({minutes:.1f} min incl. setup)")
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m core.commands.data ...`` is ``python -m core data ...``."""
-    from core.cli import main as cli_main
-
-    return cli_main(["data", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -42,14 +42,3 @@ def _run(args: argparse.Namespace) -> int:
         for k, v in report.items():
             print(f"{k}: {json.dumps(v)}")
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m core.commands.data_report ...`` is ``python -m core data-report ...``."""
-    from core.cli import main as cli_main
-
-    return cli_main(["data-report", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -10,6 +10,10 @@ Metrics (``core.factory.metrics``, body surface against the object mesh): foot s
 frame), %D2O <= 2 cm and D2O p95 (last frame), %penetration <= 2 cm during the approach
 (over the motions that reach the object), the final guidance score G, seconds per scene.
 
+Every scene runs through the generation path the add-on runs (``core.generate``): the
+same request and seed give the same candidates (``--front given`` names the object's
+true frame; ``--front auto`` gives only the mesh, as the add-on's default does).
+
 Rows: guided best-of-N (NIFTY: the guidance the weights' defaults.json asks for -- the
 learned field, plus the nearest-anchor field's energy where ``anchor_weight`` > 0 --
 ranked by its G plus the contact penalty where ``contact_weight`` > 0), guided first
@@ -29,7 +33,7 @@ from pathlib import Path
 import torch
 
 COLUMNS = ("foot_skate", "pct_d2o_within_2cm", "d2o_p95_m", "pct_penetration_within_2cm", "num_reaching", "pct_tipped",
-           "G", "seconds_per_scene")
+           "pct_front_right", "G", "seconds_per_scene")
 ABLATIONS = (("field_distance", "ablation: single-distance field"),
              ("field_nearest_anchor", "ablation: nearest-anchor field"))
 
@@ -48,7 +52,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=None)
     p.add_argument("--guidance", type=float, default=None)
     p.add_argument("--cfg", type=float, default=None)
-    p.add_argument("--gradient", choices=("x0", "input"), default="x0")
+    p.add_argument("--gradient", choices=("x0", "input"), default=None,
+                   help="guidance gradient: x0 (cheap) or input (the paper); default: the weights' defaults.json")
     p.add_argument("--iterations", type=int, default=None, help="guidance steps per sampler step (x0 mode)")
     p.add_argument("--anchor-weight", type=float, default=None,
                    help="nearest-anchor field's energy added to the learned field's (default: the weights' defaults.json)")
@@ -61,6 +66,9 @@ def _configure(p: argparse.ArgumentParser) -> None:
                    help="a dataset split folder (e.g. DATA/val) to draw scenes from; default: library objects")
     p.add_argument("--ablations", action="store_true", help="also the field ablations (if in the weights folder)")
     p.add_argument("--no-unguided", action="store_true", help="skip the unguided row")
+    p.add_argument("--front", choices=("given", "auto"), default="given",
+                   help="given: the request names the object's true frame; auto: only the mesh, as the add-on's "
+                        "default (the candidates spread over four fronts; the pct_front_right column scores the pick)")
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--json", action="store_true")
 
@@ -76,50 +84,51 @@ def make_scenes(action: str, count: int, seed: int, data: Path | None, models):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from dataclasses import asdict
+    from dataclasses import asdict, replace
 
-    from core.generate import load_models
-    from core.diffusion.weights import load_field
     from core.errors import InputError
-    from core.factory.evaluation.protocol import EvalSettings, evaluate_scenes, summary_row
+    from core.factory.evaluation.protocol import EvalRun, evaluate_scenes, summary_row
+    from core.field.weights import load_field
+    from core.generate import load_models
+    from core.generate.models import weights_folder
 
     if args.scenes < 1 or args.samples < 1:
         raise InputError("--scenes and --samples must be at least 1")
     if args.threads:
         torch.set_num_threads(args.threads)
+    folder = weights_folder(args.action, str(args.weights) if args.weights else None)
     models = load_models(args.action, str(args.weights) if args.weights else None)
-    folder = args.weights or (Path(__file__).resolve().parents[1] / "weights" / args.action)
-    overrides = dict(steps=args.steps, alpha=args.guidance, cfg=args.cfg, iterations=args.iterations,
-                     anchor_weight=args.anchor_weight, contact_weight=args.contact_weight)
-    settings = EvalSettings.from_defaults(models.defaults, samples=args.samples, seed=args.seed, gradient=args.gradient,
-                                          ancestral=args.ancestral,
-                                          **{k: v for k, v in overrides.items() if v is not None})
+    overrides = dict(steps=args.steps, guidance=args.guidance, cfg=args.cfg, guidance_iterations=args.iterations,
+                     anchor_weight=args.anchor_weight, contact_weight=args.contact_weight, gradient=args.gradient,
+                     ancestral=args.ancestral or None)
+    settings = replace(models.settings, **{k: v for k, v in overrides.items() if v is not None})
+    if settings.anchor_weight > 0 and models.anchor_field is None:
+        models = replace(models, anchor_field=load_field(folder, "field_nearest_anchor"))
+    models = replace(models, settings=settings)
+    run = EvalRun(samples=args.samples, seed=args.seed, front=args.front)
     scenes = make_scenes(args.action, args.scenes, args.seed, args.data, models)
     log = None if args.json else (lambda m: print(m, file=sys.stderr))
     table = {}
-    anchor_field = None
-    if settings.anchor_weight > 0:  # loaded with the models when their defaults ask for it
-        anchor_field = models.anchor_field or load_field(folder, "field_nearest_anchor")
-    guided = evaluate_scenes(models.denoiser, models.field, scenes, args.action, settings, log, anchor_field)
+    guided = evaluate_scenes(models, scenes, args.action, run, log)
     table["NIFTY (guided, best of N)"] = summary_row(guided, "best")
     table["guided, first candidate"] = summary_row(guided, "first")
     if guided and guided[0].field_best is not None:
         table["guided, best of N by the field alone"] = summary_row(guided, "field_best")
     if not args.no_unguided:
-        unguided = evaluate_scenes(models.denoiser, models.field, scenes, args.action,
-                                   EvalSettings(**{**asdict(settings), "alpha": 0.0, "samples": 1}), log)
+        unguided = evaluate_scenes(replace(models, settings=replace(settings, guidance=0.0)), scenes, args.action,
+                                   replace(run, samples=1), log)
         table["unguided (Cond. MDM)"] = summary_row(unguided, "first")
     if args.ablations:
-        alone = EvalSettings(**{**asdict(settings), "anchor_weight": 0.0})
+        alone = replace(models, settings=replace(settings, anchor_weight=0.0))
         if settings.anchor_weight > 0:
-            rows = evaluate_scenes(models.denoiser, models.field, scenes, args.action, alone, log)
+            rows = evaluate_scenes(alone, scenes, args.action, run, log)
             table["learned field alone, best of N"] = summary_row(rows, "best")
             table["learned field alone, first candidate"] = summary_row(rows, "first")
         for name, label in ABLATIONS:
             if (Path(folder) / f"{name}.pt").exists():
-                rows = evaluate_scenes(models.denoiser, load_field(folder, name), scenes, args.action, alone, log)
+                rows = evaluate_scenes(replace(alone, field=load_field(folder, name)), scenes, args.action, run, log)
                 table[label] = summary_row(rows, "best")
-    meta = {"action": args.action, "scenes": args.scenes, **asdict(settings),
+    meta = {"action": args.action, "scenes": args.scenes, **asdict(run), **asdict(settings),
             "data": str(args.data) if args.data else "library",
             "start_distance_m": [round(min(s.start_distance for s in scenes), 2),
                                  round(max(s.start_distance for s in scenes), 2)]}
@@ -137,14 +146,3 @@ def format_table(table: dict[str, dict]) -> str:
         cells = "".join(f"{'-' if row[c] is None else f'{row[c]:.3f}':>28}" for c in COLUMNS)
         lines.append(f"{label:40}" + cells)
     return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m core.commands.eval ...`` is ``python -m core eval ...``."""
-    from core.cli import main as cli_main
-
-    return cli_main(["eval", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -24,7 +24,7 @@ from core.factory.metrics.approach import ACTIONS
 from core.factory.metrics.penetration import PENETRATION_METHODS
 
 
-def add_subparser(subparsers) -> argparse.ArgumentParser:
+def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("metrics", help="foot skate, D2O, penetration, skeleton distance, contact IoU")
     p.add_argument("--motion", type=Path, nargs="+", required=True, help="motion .npz files")
     p.add_argument("--mesh", type=Path, required=True, help="the object mesh (.obj, .ply, .stl, ...), metres")

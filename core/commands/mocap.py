@@ -1,4 +1,5 @@
-"""``python -m core mocap``: load the CMU set and report; ``--convert`` one BVH file."""
+"""``python -m core mocap``: load the CMU set and report; ``--convert`` one BVH file;
+``--approach-durations`` the median interaction durations behind N_A."""
 
 from __future__ import annotations
 
@@ -14,6 +15,8 @@ def add_parser(sub) -> None:
     p.add_argument("--cache-dir", type=Path, default=None, help="where the converted set is cached (default: ~/.cache/nifty)")
     p.add_argument("--convert", type=Path, metavar="IN.bvh", help="convert one CMU-style BVH file to the motion .npz format")
     p.add_argument("--out", type=Path, metavar="OUT.npz", help="output file for --convert")
+    p.add_argument("--approach-durations", action="store_true",
+                   help="measure the median sit/lift interaction duration, the N_A of the penetration metric")
     p.set_defaults(handler=_run)
 
 
@@ -23,6 +26,12 @@ def _run(args: argparse.Namespace) -> int:
             print("error: --convert needs --out OUT.npz", file=sys.stderr)
             return 2
         return convert_one(args.convert, args.out)
+    if args.approach_durations:
+        from core.factory.mocap.dataset import load_mocap_dataset
+        from core.factory.metrics.approach import print_approach_durations
+
+        print_approach_durations(load_mocap_dataset(args.mocap_dir, args.cache_dir))
+        return 0
     return report(args.mocap_dir, args.cache_dir)
 
 

@@ -89,14 +89,3 @@ def _run(args: argparse.Namespace) -> int:
     print(f"wrote {args.out}: {best.num_frames} frames, best of {len(result.motions)} candidates "
           f"(score {result.scores[result.best]:.4f}, front {result.fronts[result.best]}) in {elapsed:.1f} s")
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m core.commands.sample ...`` is ``python -m core sample ...``."""
-    from core.cli import main as cli_main
-
-    return cli_main(["sample", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

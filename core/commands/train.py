@@ -130,14 +130,3 @@ def _run(args: argparse.Namespace) -> int:
         for folder in filter(None, (args.out, args.weights_dir)):
             save_component(folder, name, field, component, field.config)
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m core.commands.train ...`` is ``python -m core train ...``."""
-    from core.cli import main as cli_main
-
-    return cli_main(["train", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

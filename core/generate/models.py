@@ -31,14 +31,13 @@ class InteractionModels:
     schedule: NoiseSchedule = NoiseSchedule()
     anchor_field: nn.Module | None = None   # the nearest-anchor field, when settings.anchor_weight > 0
 
-    def guidance(self, settings: GenerationSettings | None = None, field: nn.Module | None = None):
+    def guidance(self, settings: GenerationSettings | None = None):
         """The guidance these weights (and ``settings``, default theirs) ask for
-        (``core.guidance.interaction_guidance``); ``field`` replaces the learned field
-        (the evaluation's ablations)."""
+        (``core.guidance.interaction_guidance``)."""
         s = settings or self.settings
         anchor_field = self.anchor_field if s.anchor_weight > 0 else None
-        return interaction_guidance(self.field if field is None else field, s.guidance_config(), anchor_field,
-                                    s.anchor_weight, contact=s.contact())
+        return interaction_guidance(self.field, s.guidance_config(), anchor_field, s.anchor_weight,
+                                    contact=s.contact())
 
 
 def weights_folder(action: str, weights_dir: str | None = None) -> Path:

@@ -37,14 +37,15 @@ def sampling_plan(settings: GenerationSettings, models: InteractionModels) -> Sa
 
 
 def generate_interaction_steps(
-    request: GenerationRequest, models: InteractionModels | None = None, field: torch.nn.Module | None = None,
+    request: GenerationRequest, models: InteractionModels | None = None,
 ) -> Generator[SamplerStep, None, GenerationResult]:
     """The stepping form: yields after every sampler step, returns the result.
-    ``field`` replaces the weights' learned field (the evaluation's ablations)."""
+    ``models``: default the request's weights folder (cached); the evaluation passes
+    variants (another field, other settings) of the same weights."""
     models = models or load_models(request.action, request.weights_dir)
     scene = prepare_scene(request, models)
     settings = models.settings.overridden_by(request)
-    guidance = models.guidance(settings, field)
+    guidance = models.guidance(settings)
     generator = torch.Generator().manual_seed(request.seed)
     result = yield from sample_guided_steps(
         models.denoiser, scene.conditions, sampling_plan(settings, models), guidance,

@@ -30,7 +30,7 @@ leaf-relative corners (~1e-7 of a leaf's size: 3e-8 m measured for 1 m faces).
 Why not trimesh's proximity/ray queries: without embree they cost ~6 s per 1000 points
 on 80k faces (measured here), and ray parity is wrong where closed parts overlap; this
 module answers 10,000 points on 2 million faces in a few CPU seconds
-(``python -m tools.bench_objects``). All structures are built on first use.
+(``python tools/bench_objects.py``). All structures are built on first use.
 """
 
 from __future__ import annotations

@@ -45,8 +45,11 @@ class FieldGuidance:
     def __init__(self, field, config: GuidanceConfig = GuidanceConfig(), fps: float = 30.0):
         self.field = field
         self.config = config
-        self.policy = GuidanceStepPolicy(config)
         self.fps = fps
+
+    @property
+    def policy(self) -> GuidanceStepPolicy:
+        return GuidanceStepPolicy(self.config)
 
     def prepare(self, conditions: Conditions) -> torch.Tensor:
         with torch.no_grad():
@@ -79,7 +82,10 @@ class SumGuidance:
         if len(self.weights) != len(self.parts) or not self.parts:
             raise ValueError("SumGuidance needs one weight per part and at least one part")
         self.config = config
-        self.policy = GuidanceStepPolicy(config)
+
+    @property
+    def policy(self) -> GuidanceStepPolicy:
+        return GuidanceStepPolicy(self.config)
 
     def prepare(self, conditions: Conditions) -> tuple:
         return tuple(p.prepare(conditions) for p in self.parts)

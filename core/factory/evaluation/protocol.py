@@ -1,11 +1,13 @@
-"""The evaluation protocol: sample every test scene, keep the best (and the first)
-candidate, score them with the paper's metrics (``core.factory.metrics``: body surface against
-the object mesh).
+"""The evaluation protocol: every test scene goes through the generation path the
+add-on runs (``core.generate``: the same request, the same seed, the same candidates),
+the kept (and the first) candidate is moved into the object's true frame and scored
+with the paper's metrics (``core.factory.metrics``: body surface against the object mesh).
 
 Rows of ``python -m core eval``: guided best-of-N (NIFTY), guided first candidate (do
-ten beat one?), unguided (alpha = 0, the same weights: "Cond. MDM"), and a row per field
-ablation. ``evaluate_scenes`` returns the per-scene metrics; ``summary_row`` turns them
-into the paper's columns.
+ten beat one?), the same candidates ranked by the field's energy alone, unguided
+(alpha = 0, the same weights: "Cond. MDM"), and a row per field ablation.
+``evaluate_scenes`` returns the per-scene metrics; ``summary_row`` turns them into the
+paper's columns.
 """
 
 from __future__ import annotations
@@ -15,41 +17,34 @@ import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import torch
 
-from core.factory.evaluation.scenes import TestScene, scene_tensors
+from core.factory.evaluation.scenes import TestScene
+from core.factory.metrics.evaluate import MotionMetrics, compute_metrics, summarize
+from core.factory.metrics.object_geometry import object_geometry
+from core.generate import GenerationResult, InteractionModels, generate_interaction
+from core.motion.motion import Motion
+from core.motion.recovery import move_motion
+
+FRONT_MODES = ("given", "auto")
 
 
 @dataclass(frozen=True)
-class EvalSettings:
-    samples: int = 10            # candidates per scene
-    seed: int = 0
-    steps: int = 10              # DDIM steps (ignored when ancestral)
-    alpha: float = 0.5           # guidance strength (0 = unguided)
-    cfg: float = 1.0
-    gradient: str = "x0"         # "x0" (cheap) or "input" (the paper: through the denoiser)
-    iterations: int = 1          # guidance gradient steps per sampler step ("x0")
-    ancestral: bool = False      # the paper's 1000-step ancestral sampling
-    scenes_per_batch: int = 10   # sampled together (memory)
-    penetration_method: str = "pseudonormal"
-    anchor_weight: float = 0.0   # nearest-anchor field's energy added to the field's (needs anchor_field)
-    contact_weight: float = 0.0  # ranking's contact penalty (core.guidance.contact; 0: the field's G alone)
-    contact_tolerance: float = 0.01
+class EvalRun:
+    """How the scenes are run: candidates per scene, the base seed (scene i uses
+    ``seed + i``), the front mode (``scenes.py``), the penetration method."""
 
-    @classmethod
-    def from_defaults(cls, defaults, **overrides) -> "EvalSettings":
-        """The settings a weights folder's ``SamplingDefaults`` ask for, with overrides."""
-        base = dict(steps=defaults.steps, alpha=defaults.guidance, cfg=defaults.cfg,
-                    iterations=defaults.guidance_iterations, anchor_weight=defaults.anchor_weight,
-                    contact_weight=defaults.contact_weight, contact_tolerance=defaults.contact_tolerance)
-        return cls(**{**base, **overrides})
+    samples: int = 10
+    seed: int = 0
+    front: str = "given"
+    penetration_method: str = "pseudonormal"
 
 
 @dataclass(frozen=True)
 class SceneResult:
-    """Metrics of the kept candidate(s) of one scene; seconds = its share of sampling;
+    """Metrics of the kept candidate(s) of one scene; seconds = its generation time;
     field_best: where the ranking adds the contact penalty, the candidate the field's G
-    alone would have kept (None otherwise)."""
+    alone would have kept (None otherwise); front_right: the kept candidate assumed the
+    object's true front (always True with the front given)."""
 
     best: dict
     first: dict
@@ -57,83 +52,55 @@ class SceneResult:
     score_first: float
     seconds: float
     field_best: dict | None = None
+    front_right: bool = True
 
 
-def motion_in_object_frame(states: torch.Tensor, object_pose: np.ndarray, offsets: np.ndarray, fps: float = 30.0):
-    """(F, 336) pose states (person canonical frame), R_o (4, 4) object -> person, the
-    skeleton's (22, 3) offsets -> ``Motion`` in the object's frame."""
-    from core.motion.motion import Motion
-    from core.motion.pose_state import motion_from_pose_state
-    from core.skeleton import Skeleton
-
-    rot, root = motion_from_pose_state(states.double()[None], fps, torch.as_tensor(np.asarray(offsets, np.float64)))
-    rot, root = rot[0].numpy().copy(), root[0].numpy()
-    inv = np.linalg.inv(np.asarray(object_pose, dtype=np.float64))
-    rot[:, 0] = inv[:3, :3] @ rot[:, 0]
-    root = root @ inv[:3, :3].T + inv[:3, 3]
-    return Motion.from_matrices(rot, root, Skeleton(np.asarray(offsets, dtype=np.float64)), fps)
+def motion_in_object_frame(motion: Motion, world_from_object: np.ndarray) -> Motion:
+    """A world-frame motion seen from the object's canonical frame."""
+    return move_motion(motion, np.linalg.inv(np.asarray(world_from_object, dtype=np.float64)))
 
 
-def _metrics(states: torch.Tensor, scene: TestScene, action: str, settings: EvalSettings) -> dict:
-    from core.factory.metrics.evaluate import compute_metrics
-    from core.factory.metrics.object_geometry import object_geometry
-
-    obj = object_geometry(scene.vertices, scene.faces)
-    m = compute_metrics(motion_in_object_frame(states, scene.object_pose, scene.offsets), action=action, obj=obj,
-                        penetration_method=settings.penetration_method)
-    return m.as_dict()
+def _metrics(motion: Motion, scene: TestScene, action: str, run: EvalRun, obj) -> dict:
+    local = motion_in_object_frame(motion, scene.world_from_object(run.front))
+    return compute_metrics(local, action=action, obj=obj, penetration_method=run.penetration_method).as_dict()
 
 
-def evaluate_scenes(denoiser, field, scenes: list[TestScene], action: str, settings: EvalSettings,
-                    log=None, anchor_field=None) -> list[SceneResult]:
-    """Sample every scene (``settings.samples`` candidates) and score the kept ones."""
-    from core.diffusion.conditions import Conditions
-    from core.diffusion.sampler import sample_guided
-    from core.diffusion.schedule import SamplingPlan
-    from core.guidance import ContactConfig, ContactRanked, GuidanceConfig, interaction_guidance
+def run_scene(models: InteractionModels, scene: TestScene, action: str, run: EvalRun, index: int) -> GenerationResult:
+    """Scene ``index`` through the generation path, exactly as the add-on would run it."""
+    return generate_interaction(scene.request(action, run.seed + index, run.samples, run.front), models=models)
 
-    plan = SamplingPlan.ancestral() if settings.ancestral else SamplingPlan.ddim(steps=settings.steps)
-    guidance = interaction_guidance(field, GuidanceConfig(alpha=settings.alpha, gradient=settings.gradient,
-                                                          iterations=settings.iterations),
-                                    anchor_field, settings.anchor_weight,
-                                    contact=ContactConfig(settings.contact_weight, settings.contact_tolerance))
-    ranked = isinstance(guidance, ContactRanked) and settings.alpha > 0
-    n = settings.samples
+
+def evaluate_scenes(models: InteractionModels, scenes: list[TestScene], action: str, run: EvalRun,
+                    log=None) -> list[SceneResult]:
+    """Generate every scene (``run.samples`` candidates) and score the kept ones."""
+    if run.front not in FRONT_MODES:
+        raise ValueError(f"front must be one of {FRONT_MODES}, got {run.front!r}")
+    ranked = models.settings.contact_weight > 0 and models.settings.guidance > 0
     out = []
-    for b, start in enumerate(range(0, len(scenes), settings.scenes_per_batch)):
-        batch = scenes[start:start + settings.scenes_per_batch]
-        points, pose, offsets, start_pose = (t.repeat_interleave(n, dim=0) for t in scene_tensors(batch))
-        cond = Conditions(points, pose, offsets, start_pose)
+    for i, scene in enumerate(scenes):
         t0 = time.perf_counter()
-        res = sample_guided(denoiser, cond, plan, guidance, settings.cfg, len(batch) * n,
-                            torch.Generator().manual_seed(settings.seed * 1_000_003 + b))
-        seconds = (time.perf_counter() - t0) / len(batch)
-        scores = res.scores.reshape(len(batch), n)
-        field_scores = None
-        if ranked:  # the same candidates as the field's G alone would rank them
-            field_scores = guidance.guidance.score(res.states, cond, guidance.prepare(cond)).reshape(len(batch), n)
-        for i, scene in enumerate(batch):
-            computed = {}
+        res = run_scene(models, scene, action, run, i)
+        seconds = time.perf_counter() - t0
+        obj = object_geometry(scene.vertices, scene.faces)
+        computed = {}
 
-            def metrics_of(c: int) -> dict:
-                if c not in computed:
-                    computed[c] = _metrics(res.states[i * n + c], scene, action, settings)
-                return computed[c]
+        def metrics_of(c: int) -> dict:
+            if c not in computed:
+                computed[c] = _metrics(res.motions[c], scene, action, run, obj)
+            return computed[c]
 
-            best = int(scores[i].argmin())
-            field_best = None if field_scores is None else metrics_of(int(field_scores[i].argmin()))
-            out.append(SceneResult(metrics_of(best), metrics_of(0), float(scores[i, best]), float(scores[i, 0]),
-                                   seconds, field_best))
-        if log:
-            log(f"  {start + len(batch)}/{len(scenes)} scenes")
+        field_best = metrics_of(int(np.argmin(res.energies))) if ranked else None
+        front_right = run.front == "given" or res.fronts[res.best] == "+y"
+        out.append(SceneResult(metrics_of(res.best), metrics_of(0), float(res.scores[res.best]), float(res.scores[0]),
+                               seconds, field_best, front_right))
+        if log and ((i + 1) % 10 == 0 or i + 1 == len(scenes)):
+            log(f"  {i + 1}/{len(scenes)} scenes")
     return out
 
 
 def summary_row(results: list[SceneResult], which: str = "best") -> dict:
     """The paper's columns over the scenes for the kept ("best"), the "first" or the
     field-alone ("field_best") candidate."""
-    from core.factory.metrics.evaluate import MotionMetrics, summarize
-
     metrics = []
     for r in results:
         d = dict(getattr(r, which))
@@ -144,5 +111,6 @@ def summary_row(results: list[SceneResult], which: str = "best") -> dict:
     # the ranking score of the kept candidate (G, plus the contact penalty where ranked so)
     row["G"] = None if which == "field_best" else float(np.mean([r.score_best if which == "best" else r.score_first
                                                                  for r in results]))
+    row["pct_front_right"] = 100.0 * float(np.mean([r.front_right for r in results])) if which == "best" else None
     row["seconds_per_scene"] = float(np.mean([r.seconds for r in results]))
     return row

@@ -15,6 +15,15 @@ Two sources:
 
 Every scene is in the person's canonical frame (the pose-state frame): R_o maps the
 object's canonical frame there, and the metrics are computed in the object's frame.
+``TestScene.request`` turns a scene into the request the add-on would make
+(``core.generate``), in one of two world frames:
+
+* ``front="given"`` -- the world is the person's canonical frame and the request names
+  the object's true canonical frame (``object_frame``): the path is measured with the
+  front known;
+* ``front="auto"`` -- the world is the object's canonical frame (the object upright and
+  axis-aligned, as a chair stands in a scene) and the request gives only the mesh, as
+  the add-on does: the candidates spread over the four fronts and the ranking picks.
 """
 
 from __future__ import annotations
@@ -26,9 +35,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from core.errors import InputError, MotionFormatError
+from core.generate import GenerationRequest
 
 MIN_START_M, MAX_START_M = 1.0, 5.0
 
@@ -38,7 +47,6 @@ class TestScene:
     """One scene.
 
     vertices (V, 3), faces (T, 3): the object mesh in its canonical frame.
-    points (P, 3) float32: the object's surface points the model sees (canonical frame).
     object_pose (4, 4): R_o, object canonical frame -> person canonical frame.
     start_pose (336,): the first pose state; offsets (22, 3): the skeleton.
     kind: the object's kind; source: where the scene came from (for the report).
@@ -46,7 +54,6 @@ class TestScene:
 
     vertices: np.ndarray
     faces: np.ndarray
-    points: np.ndarray
     object_pose: np.ndarray
     start_pose: np.ndarray
     offsets: np.ndarray
@@ -57,6 +64,28 @@ class TestScene:
     def start_distance(self) -> float:
         """Horizontal distance from the person's start (the origin) to the object, m."""
         return float(np.linalg.norm(self.object_pose[:2, 3]))
+
+    def world_from_object(self, front: str = "given") -> np.ndarray:
+        """(4, 4) the object's true canonical frame in the request's world (module docstring)."""
+        return np.asarray(self.object_pose, np.float64) if front == "given" else np.eye(4)
+
+    def request(self, action: str, seed: int, num_samples: int, front: str = "given") -> GenerationRequest:
+        """The request the add-on would make for this scene (see the module docstring)."""
+        offsets, start = np.asarray(self.offsets, np.float64), np.asarray(self.start_pose, np.float32)
+        if front == "given":
+            pose = np.asarray(self.object_pose, np.float64)
+            vertices = np.asarray(self.vertices, np.float64) @ pose[:3, :3].T + pose[:3, 3]
+            return GenerationRequest(action=action, vertices=vertices, faces=self.faces, start_xy=(0.0, 0.0),
+                                     facing_deg=0.0, num_samples=num_samples, seed=seed, object_frame=pose,
+                                     skeleton_offsets=offsets, start_state=start)
+        if front != "auto":
+            raise InputError(f"a scene's front is 'given' or 'auto', got {front!r}")
+        person = np.linalg.inv(np.asarray(self.object_pose, np.float64))   # person canonical -> object frame
+        yaw = math.degrees(math.atan2(-person[0, 1], person[1, 1]))
+        return GenerationRequest(action=action, vertices=np.asarray(self.vertices, np.float64), faces=self.faces,
+                                 start_xy=(float(person[0, 3]), float(person[1, 3])), facing_deg=yaw,
+                                 num_samples=num_samples, seed=seed, front="auto", skeleton_offsets=offsets,
+                                 start_state=start)
 
 
 def _yaw(angle: float) -> np.ndarray:
@@ -95,8 +124,7 @@ def scenes_from_dataset(directory: str | os.PathLike, count: int, seed: int = 0)
         wanted = float(np.clip(distance * rng.uniform(0.85, 1.15), MIN_START_M, MAX_START_M))
         pose[:2, 3] *= wanted / max(distance, 1e-6)
         scenes.append(TestScene(
-            np.asarray(vertices, np.float64), np.asarray(faces, np.int64),
-            data.object_points[data.object_index[row]].astype(np.float32), pose,
+            np.asarray(vertices, np.float64), np.asarray(faces, np.int64), pose,
             data.states[row, 0].astype(np.float32), data.offsets[row].astype(np.float32),
             specs[shard].kind, f"{Path(data.files[shard]).name}#{row - int(starts[shard])}",
         ))
@@ -109,7 +137,6 @@ def scenes_from_library(action: str, count: int, start_state: np.ndarray, offset
 
     start_state (336,) and offsets (22, 3): the person (e.g. the model's default start).
     """
-    from core.objects.point_cloud import MODEL_POINT_COUNT, sample_surface_points
     from core.objects.library import OBJECT_KINDS, make_object
 
     kinds = [k for k, acts in OBJECT_KINDS.items() if action in acts]
@@ -127,17 +154,8 @@ def scenes_from_library(action: str, count: int, start_state: np.ndarray, offset
         facing_back = math.atan2(where[0], -where[1])  # yaw that turns +Y into -where
         pose = _yaw(facing_back + math.radians(rng.uniform(-60.0, 60.0)))
         pose[:2, 3] = where
-        points = sample_surface_points(obj.vertices, obj.faces, MODEL_POINT_COUNT, seed=seed * 100_003 + s)
         scenes.append(TestScene(
-            np.asarray(obj.vertices, np.float64), np.asarray(obj.faces, np.int64), points, pose,
+            np.asarray(obj.vertices, np.float64), np.asarray(obj.faces, np.int64), pose,
             np.asarray(start_state, np.float32), np.asarray(offsets, np.float32), kind, f"library:{kind}:{obj.seed}",
         ))
     return scenes
-
-
-def scene_tensors(scenes: list[TestScene]):
-    """The scenes' conditions as tensors: points (S, P, 3), object_pose (S, 4, 4),
-    offsets (S, 22, 3), start_pose (S, 336)."""
-    f = lambda a: torch.tensor(np.stack(a), dtype=torch.float32)  # noqa: E731
-    return (f([s.points for s in scenes]), f([s.object_pose for s in scenes]), f([s.offsets for s in scenes]),
-            f([s.start_pose for s in scenes]))

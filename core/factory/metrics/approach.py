@@ -16,7 +16,7 @@ measured on real CMU captures (``interaction_duration``; the median over clips):
   height; anchor = the hands' lowest point (mean height of both wrists): first contact
   before lifting.
 
-``python -m core.factory.metrics.approach [CMU_DIR]`` measures D on the shared CMU clips and
+``python -m core mocap --approach-durations [--mocap-dir DIR]`` measures D on the shared CMU clips and
 prints the figures that ``INTERACTION_SECONDS`` records. A pelvis drop of 8 cm counts
 as sitting (high stools lower it by only ~10 cm); a head drop of 15 cm as lifting.
 """
@@ -24,7 +24,6 @@ as sitting (high stools lower it by only ~10 cm); a head drop of 15 cm as liftin
 from __future__ import annotations
 
 import math
-import sys
 
 import numpy as np
 
@@ -33,7 +32,7 @@ from core.skeleton import JOINT_INDEX
 
 ACTIONS = ("sit", "lift")
 
-# Median interaction durations, seconds, measured by ``python -m core.factory.metrics.approach`` on
+# Median interaction durations, seconds, measured by ``python -m core mocap --approach-durations`` on
 # shared/mocap/cmu: sit 24 of 30 clips (quartiles 0.70-1.30 s), lift 47 of 54 clips
 # (quartiles 0.47-1.47 s); the other clips start already down or show no clear drop.
 # With 150 frames at 30 fps: N_A = 120 (sit) and 124 (lift).
@@ -112,11 +111,8 @@ def measure_interaction_seconds(motions, action: str) -> tuple[float, int]:
     return float(np.median(durations)), len(durations)
 
 
-def main(argv: list[str] | None = None) -> int:
-    from core.factory.mocap.dataset import load_mocap_dataset
-
-    argv = sys.argv[1:] if argv is None else argv
-    dataset = load_mocap_dataset(argv[0] if argv else None)
+def print_approach_durations(dataset) -> None:
+    """Print, per action, the clips' median interaction duration and the N_A it gives."""
     for action in ACTIONS:
         clips = dataset.by_category(action)
         durations = [interaction_duration(c.motion.joints(), c.motion.fps, action) for c in clips]
@@ -124,8 +120,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{action}: {len(found)}/{len(clips)} clips, duration median {np.median(found):.4f} s "
               f"({np.median(found) * 30:.1f} frames at 30 fps), quartiles {np.percentile(found, 25):.2f}-"
               f"{np.percentile(found, 75):.2f} s -> N_A = {150 - math.ceil(np.median(found) * 30 - 1e-9)} of 150 frames")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,6 +1,6 @@
 """A picture of the object library, drawn with numpy only (no matplotlib or PIL here).
 
-    python -m core.factory.pictures.library docs/objects.png [--seed 0]
+    python tools/render_objects.py docs/objects.png [--seed 0]
 
 One cell per kind: an orthographic view from the front-right, above (the front, +Y,
 faces the viewer's left-front), flat-shaded with a z-buffer, on a 10 cm floor grid.
@@ -9,7 +9,6 @@ Markers: red arrow = +Y (front), green dot = seat centre, orange dots = grasp ce
 
 from __future__ import annotations
 
-import argparse
 import struct
 import zlib
 from pathlib import Path
@@ -194,16 +193,3 @@ def render_library(seed: int = 0, columns: int = 4) -> np.ndarray:
         image[y:y + ch + LABEL_HEIGHT, x + cw - 1] = 220  # cell separators
         image[y + ch + LABEL_HEIGHT - 1, x:x + cw] = 220
     return image
-
-
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("output", nargs="?", default="docs/objects.png")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
-    write_png(args.output, render_library(args.seed))
-    print(f"wrote {args.output}")
-
-
-if __name__ == "__main__":
-    main()

@@ -171,7 +171,8 @@ def _surface_figures(jobs: list[tuple[Path, int]], count: int, rng: np.random.Ge
     """Approach penetration and last-frame D2O on the body surface (``core.factory.metrics``) of
     a seeded sub-sample of the (shard, row) ``jobs``."""
     from core.factory.data.mapped import map_npz_member
-    from core.factory.evaluation.protocol import motion_in_object_frame
+    from core.motion.recovery import motions_from_states, move_motion
+    from core.skeleton import Skeleton
     from core.factory.metrics.evaluate import compute_metrics
     from core.factory.metrics.object_geometry import object_geometry
 
@@ -187,8 +188,9 @@ def _surface_figures(jobs: list[tuple[Path, int]], count: int, rng: np.random.Ge
             spec = ObjectSpec.from_json(json.loads(path.with_suffix(".json").read_text())["object"])
             shards[path] = (map_npz_member(path, "states"), small, object_geometry(*spec.mesh()))
         states, small, geometry = shards[path]
-        motion = motion_in_object_frame(torch.from_numpy(np.array(states[row])), small["object_pose"][row],
-                                        small["offsets"][row], float(small["fps"]))
+        (person,) = motions_from_states(torch.from_numpy(np.array(states[row]))[None],
+                                        Skeleton(np.asarray(small["offsets"][row], np.float64)), float(small["fps"]))
+        motion = move_motion(person, np.linalg.inv(np.asarray(small["object_pose"][row], np.float64)))
         m = compute_metrics(motion, action=str(small["action"]), obj=geometry, penetration_method="pseudonormal")
         pen.append(m.penetration_m)
         d2o.append(m.d2o_m)

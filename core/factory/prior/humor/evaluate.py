@@ -1,6 +1,6 @@
 """How a trained reverse-time CVAE rolls out from sitting anchors, and its command line.
 
-    python -m core.factory.prior.humor.evaluate --weights RUN_DIR [--mocap DIR] [--rollouts 20]
+    python -m core prior-eval --weights RUN_DIR [--mocap DIR] [--rollouts 20]
         [--goal] [--json]
 
 From each of the first ``rollouts`` sit anchors of the shipped list (``core/factory/anchors/
@@ -20,11 +20,8 @@ bones).
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -97,32 +94,3 @@ def evaluate_rollouts(vae, dataset, rows, goal_distance: float | None = None) ->
         "bone_drift_max_m": float(max(finite)) if (finite := [r["bone_drift_m"] for r in results if "bone_drift_m" in r])
         else None,
         "seconds_per_rollout": seconds / max(1, len(results))}, "rollouts": results}
-
-
-def main(argv: list[str] | None = None) -> int:
-    from core.factory.anchors.detect import read_anchor_list
-    from core.factory.mocap.dataset import load_mocap_dataset
-    from core.factory.prior.humor.weights import load_humor
-
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--weights", type=Path, required=True, help="folder of humor.pt (a run or core/weights/humor)")
-    p.add_argument("--mocap", type=Path, default=None, help="folder of CMU BVH clips (default ../shared/mocap/cmu)")
-    p.add_argument("--rollouts", type=int, default=20)
-    p.add_argument("--goal", action="store_true", help="a trajectory goal 3 m in front of each anchor")
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--json", action="store_true")
-    args = p.parse_args(argv)
-    torch.set_num_threads(args.threads)
-    dataset = load_mocap_dataset(args.mocap)
-    clips = {c.info.clip for c in dataset.clips}
-    rows = [r for r in read_anchor_list() if r.action == "sit" and r.clip in clips][: args.rollouts]
-    report = evaluate_rollouts(load_humor(args.weights), dataset, rows, 3.0 if args.goal else None)
-    if args.json:
-        print(json.dumps(report))
-    else:
-        print(json.dumps(report["summary"], indent=1))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

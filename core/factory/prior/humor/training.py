@@ -1,6 +1,6 @@
 """Training the reverse-time CVAE, and its command line.
 
-    python -m core.factory.prior.humor.training --out RUN_DIR [--mocap DIR] [--steps N]
+    python -m core prior-train --out RUN_DIR [--mocap DIR] [--steps N]
         [--threads T] [--device cuda] [--batch B] [--seq-len L]
 
 The loop is ``core.factory.training.denoiser.run_training`` (AdamW, gradient clipping,
@@ -31,7 +31,6 @@ number of steps (16x the windows per step) and --lr 3e-4; not measured on a GPU 
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 from dataclasses import asdict, replace
@@ -146,50 +145,3 @@ def _append_csv(path: Path, rows: list[dict]) -> None:
             f.write(",".join(keys) + "\n")
         mean = {k: np.mean([r[k] for r in rows]) for k in keys[1:]}
         f.write(",".join([str(rows[-1]["step"])] + [f"{mean[k]:.6g}" for k in keys[1:]]) + "\n")
-
-
-def _default_mocap() -> str | None:
-    from core.factory.mocap.dataset import default_mocap_dir
-
-    d = default_mocap_dir()
-    return os.fspath(d) if d is not None else None
-
-
-def main(argv=None) -> int:
-    defaults, mdefaults = HumorTrainConfig(), HumorConfig()
-    p = argparse.ArgumentParser(prog="python -m core.factory.prior.humor.training", description=__doc__.split("\n\n")[0])
-    p.add_argument("--mocap", default=_default_mocap(), help="folder of CMU BVH clips (default ../shared/mocap/cmu)")
-    p.add_argument("--out", required=True, help="run folder (checkpoints, weights); the same folder resumes")
-    p.add_argument("--steps", type=int, default=defaults.steps)
-    p.add_argument("--batch", type=int, default=defaults.batch_size)
-    p.add_argument("--seq-len", type=int, default=defaults.seq_len)
-    p.add_argument("--lr", type=float, default=defaults.lr)
-    p.add_argument("--kl-weight", type=float, default=defaults.kl_weight)
-    p.add_argument("--hidden", type=int, default=mdefaults.hidden)
-    p.add_argument("--latent", type=int, default=mdefaults.latent)
-    p.add_argument("--max-clips", type=int, default=0)
-    p.add_argument("--log-every", type=int, default=defaults.log_every)
-    p.add_argument("--checkpoint-every", type=int, default=defaults.checkpoint_every)
-    p.add_argument("--seed", type=int, default=defaults.seed)
-    p.add_argument("--threads", type=int, default=0)
-    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
-    a = p.parse_args(argv)
-    if a.mocap is None:
-        p.error("no --mocap folder given and ../shared/mocap/cmu not found")
-    config = replace(defaults, steps=a.steps, batch_size=a.batch, seq_len=a.seq_len, lr=a.lr, kl_weight=a.kl_weight, max_clips=a.max_clips,
-                     log_every=a.log_every, checkpoint_every=a.checkpoint_every, seed=a.seed,
-                     threads=a.threads, device=a.device)
-    model_config = replace(mdefaults, hidden=a.hidden, latent=a.latent)
-    if a.threads:
-        torch.set_num_threads(a.threads)
-    from core.factory.mocap.dataset import load_mocap_dataset
-
-    clips = ReversedClips.from_mocap(load_mocap_dataset(a.mocap), config.categories, mirror=config.mirror,
-                                     max_clips=config.max_clips)
-    print(f"{clips.frames} reversed frames ({len(clips.lengths)} clips with mirrors)")
-    train_humor(clips, model_config, config, a.out)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

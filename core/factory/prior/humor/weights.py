@@ -1,5 +1,5 @@
 """Saving and loading the CVAE with the project's weights format
-(``core.diffusion.weights``): NAME.pt (state dict, normalisation buffers included),
+(``core.weights_store``): NAME.pt (state dict, normalisation buffers included),
 NAME.json (component "humor_vae" + the frozen ``HumorConfig``), the sha256 in
 hashes.json, checked before loading."""
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from core.diffusion.weights import read_component, save_component
+from core.weights_store import read_component, save_component
 from core.errors import WeightsError
 from core.factory.prior.humor.config import HumorConfig
 from core.factory.prior.humor.model import HumorVAE
