@@ -78,7 +78,7 @@ def load_training_data(action: str, data: str):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from core.factory.training.denoiser import TrainConfig, init_distributed
+    from core.factory.training.loop import TrainConfig, init_distributed
 
     dist_info = init_distributed()
     shard = load_training_data(args.action, args.data)

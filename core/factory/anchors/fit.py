@@ -23,7 +23,7 @@ import torch
 
 from core.factory.anchors.objects import ObjectSpec
 from core.errors import InputError
-from core.factory.rollout.body import capsule_points
+from core.factory.body_proxies import capsule_points
 from core.skeleton import JOINT_INDEX
 
 PENETRATION_TOLERANCE_M = 0.005
@@ -49,7 +49,7 @@ HAND_PARTS = ("left_wrist", "right_wrist")          # the hands grasp (may touch
 
 
 def _part_mask(offsets, parts) -> np.ndarray:
-    from core.factory.rollout.body import CAPSULE_SAMPLES, body_capsules
+    from core.factory.body_proxies import CAPSULE_SAMPLES, body_capsules
 
     from core.skeleton import JOINT_NAMES
 

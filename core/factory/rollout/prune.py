@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import torch
 
 from core.factory.metrics.foot_skate import FOOT_HEIGHT_THRESHOLD_M
-from core.factory.rollout.body import capsule_points, sphere_points
+from core.factory.body_proxies import capsule_points, sphere_points
 from core.rotations import axis_angle_from_matrix
 from core.skeleton import JOINT_INDEX, NUM_JOINTS
 

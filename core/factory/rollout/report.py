@@ -11,7 +11,7 @@ Figures (``data_report(dir)`` returns them as one dict, the command prints or du
 * foot skating (``core.factory.metrics.foot_skate``: right toe, H = 2.5 cm, w = 2 - 2^(h/H),
   cm per frame) of the synthetic motions next to real CMU walking (the locomotion
   clips, cut into 150-frame windows);
-* penetration of the body into the object (capsule body, ``core.factory.rollout.body``; the
+* penetration of the body into the object (capsule body, ``core.factory.body_proxies``; the
   hands of a lift excepted, they grasp): per motion the deepest over all frames, and
   the share at or below 2 cm -- a coarse, conservative figure: the capsules are fatter
   than the body and the seated last frame counts;
@@ -90,7 +90,7 @@ def _rings(canvas) -> None:
 
 def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int = 0, real_skate: float | None = None,
                 surface_sample: int = SURFACE_SEQUENCES) -> dict:
-    from core.factory.rollout.body import capsule_points
+    from core.factory.body_proxies import capsule_points
     from core.factory.anchors.fit import HAND_PARTS, _part_mask
 
     root = Path(root)

@@ -33,7 +33,7 @@ import numpy as np
 import torch
 
 from core.factory.prior.base import NODE_FRAMES, PoseHistory, ReverseMotionModel, TrajectoryGoal
-from core.factory.rollout.body import capsule_points
+from core.factory.body_proxies import capsule_points
 from core.factory.rollout.prune import REASONS, PruneConfig, prune_check
 from core.skeleton import forward_kinematics
 

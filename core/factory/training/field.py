@@ -25,7 +25,7 @@ from core.factory.data.shard import InteractionShard
 from core.diffusion.conditions import conditions_from_shard
 from core.diffusion.denoiser import Denoiser
 from core.diffusion.schedule import NoiseSchedule
-from core.factory.training.denoiser import DistInfo, TrainConfig, init_distributed, run_training, training_device
+from core.factory.training.loop import DistInfo, TrainConfig, init_distributed, run_training, training_device
 from core.field.model import FieldConfig, InteractionField, NearestAnchorField
 from core.field.pose import POSE_POINTS, ROOT_POINT, simplified_last_pose, to_object_frame
 

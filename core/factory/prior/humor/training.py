@@ -40,7 +40,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from core.factory.training.denoiser import DistInfo, TrainConfig, init_distributed, rank_slice, run_training, training_device
+from core.factory.training.loop import DistInfo, TrainConfig, init_distributed, rank_slice, run_training, training_device
 from core.factory.prior.humor.config import HumorConfig, HumorTrainConfig
 from core.factory.prior.humor.data import ReversedClips, Window, normalization_for
 from core.factory.prior.humor.model import HumorVAE

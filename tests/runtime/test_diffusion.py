@@ -11,7 +11,7 @@ from core.diffusion.conditions import Conditions, conditions_from_shard
 from core.diffusion.denoiser import Denoiser, DenoiserConfig, denoiser_loss, fourier_features
 from core.diffusion.schedule import NoiseSchedule, SamplingPlan
 
-from test_diffusion_helpers import FRAMES, tiny_config, tiny_denoiser, tiny_shard
+from tiny_models import FRAMES, tiny_config, tiny_denoiser, tiny_shard
 
 torch.set_num_threads(1)
 

@@ -15,7 +15,7 @@ from core.factory.anchors.objects import ObjectSpec
 from core.errors import InputError
 from core.factory.data.shard import load_dataset_dir
 from core.factory.prior.base import NODE_FRAMES, PoseHistory, Proposal
-from core.factory.rollout.body import sphere_points
+from core.factory.body_proxies import sphere_points
 from core.factory.rollout.dataset import DatasetConfig, merge, object_sdf, run_units
 from core.factory.rollout.prune import REASONS, PruneConfig
 from core.factory.rollout.sdf import GridSDF
@@ -203,7 +203,7 @@ def _landing_node(anchor, away: float):
 
 
 def test_the_landing_node_is_forgiven_what_the_anchor_itself_sinks_in():
-    from core.factory.rollout.body import capsule_points
+    from core.factory.body_proxies import capsule_points
     from core.factory.rollout.prune import prune_check
 
     a = standing_anchor(y=-0.12)             # the fitted box reaches into the capsule body
@@ -226,7 +226,7 @@ def test_the_landing_node_is_forgiven_what_the_anchor_itself_sinks_in():
 def test_the_allowance_is_only_forgiven_where_the_anchor_sinks():
     """The same sink 8 cm to the side of the anchor (the body on its way past the seat)
     is a collision."""
-    from core.factory.rollout.body import capsule_points
+    from core.factory.body_proxies import capsule_points
     from core.factory.rollout.prune import prune_check
 
     a = standing_anchor(y=-0.12)
@@ -247,7 +247,7 @@ def test_the_allowance_is_only_forgiven_where_the_anchor_sinks():
 def test_the_capsule_body_is_checked_away_from_the_anchor():
     """An obstacle between the joint spheres but inside a capsule (a seat edge inside a
     thigh) cuts a node that is not the landing one."""
-    from core.factory.rollout.body import capsule_points
+    from core.factory.body_proxies import capsule_points
     from core.factory.rollout.prune import prune_check
 
     a = standing_anchor()

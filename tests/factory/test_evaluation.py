@@ -19,7 +19,7 @@ from core.field.pose import to_object_frame
 from core.motion.pose_state import motion_from_pose_state
 from core.skeleton import forward_kinematics
 
-from test_diffusion_helpers import tiny_shard
+from tiny_models import tiny_shard
 
 
 def test_library_scenes_are_seeded_and_placed_in_front():

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from core.errors import BVHError
 from core.io.bvh import BVHMotion, parse_bvh
 
-CMU_CLIP = Path(__file__).resolve().parents[1].parent / "shared" / "mocap" / "cmu" / "sit" / "13_01.bvh"
+CMU_CLIP = Path(__file__).resolve().parents[2].parent / "shared" / "mocap" / "cmu" / "sit" / "13_01.bvh"
 
 SMALL = """HIERARCHY
 ROOT Hips

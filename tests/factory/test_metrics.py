@@ -283,7 +283,7 @@ def test_a_flipped_pseudonormal_sign_is_confirmed_by_the_winding_number():
 
     from core.factory.anchors.objects import ObjectSpec
 
-    case = json.loads((Path(__file__).parent / "data" / "pseudonormal_flip.json").read_text())
+    case = json.loads((Path(__file__).resolve().parents[1] / "data" / "pseudonormal_flip.json").read_text())
     motion = Motion(np.array(case["rotations_wxyz"]), np.array(case["root_translation"]),
                     Skeleton(np.array(case["offsets"])), 30.0)
     obj = object_geometry(*ObjectSpec.from_json(case["object"]).mesh())

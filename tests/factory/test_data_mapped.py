@@ -11,11 +11,12 @@ import torch
 
 from core.factory.data.mapped import map_npz_member, open_dataset_dir
 from core.factory.data.shard import load_dataset_dir
-from core.factory.training.denoiser import TrainConfig, train_denoiser
+from core.factory.training.denoiser import train_denoiser
+from core.factory.training.loop import TrainConfig
 from core.errors import MotionFormatError
 from core.factory.training.field import distinct_poses, valid_poses
 
-from test_diffusion_helpers import tiny_config, tiny_shard
+from tiny_models import tiny_config, tiny_shard
 
 torch.set_num_threads(1)
 

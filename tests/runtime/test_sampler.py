@@ -14,7 +14,7 @@ from core.guidance import FieldGuidance, GuidanceConfig
 from core.guidance.scores import CandidateScores
 from core.guidance.step import GuidanceStepPolicy
 
-from test_diffusion_helpers import tiny_denoiser, tiny_shard
+from tiny_models import tiny_denoiser, tiny_shard
 
 torch.set_num_threads(1)
 

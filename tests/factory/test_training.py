@@ -14,18 +14,19 @@ import numpy as np
 import pytest
 import torch
 
-from core.factory.training.denoiser import TrainConfig, train_denoiser
+from core.factory.training.denoiser import train_denoiser
+from core.factory.training.loop import TrainConfig
 from core.diffusion.schedule import NoiseSchedule
 from core.diffusion.weights import load_denoiser, load_schedule, save_denoiser
 from core.field.weights import load_field
 from core.weights_store import save_component
 from core.errors import InputError, MeshError, WeightsError
 
-from test_diffusion_helpers import tiny_config, tiny_denoiser, tiny_shard
+from tiny_models import tiny_config, tiny_denoiser, tiny_shard
 
 torch.set_num_threads(1)
-REPO = Path(__file__).resolve().parents[1]
-TESTS = Path(__file__).resolve().parent
+REPO = Path(__file__).resolve().parents[2]
+TESTS = Path(__file__).resolve().parents[1]  # tests/, where the shared helpers (tiny_models) live
 
 
 def _train(steps, out=None, batch=8, **kw):
@@ -47,8 +48,8 @@ def test_torchrun_two_processes_match_one_process_with_the_whole_batch(tmp_path)
         "import json, sys, torch\n"
         f"sys.path.insert(0, {str(TESTS)!r}); sys.path.insert(0, {str(REPO)!r})\n"
         "torch.set_num_threads(1)\n"
-        "from core.factory.training.denoiser import TrainConfig, train_denoiser, init_distributed\n"
-        "from test_diffusion_helpers import tiny_config, tiny_shard\n"
+        "from core.factory.training.denoiser import train_denoiser\nfrom core.factory.training.loop import TrainConfig, init_distributed\n"
+        "from tiny_models import tiny_config, tiny_shard\n"
         "info = init_distributed()\n"
         "_, losses = train_denoiser(tiny_shard(), tiny_config(), TrainConfig(steps=5, batch_size=8, log_every=1000,"
         " checkpoint_every=1000), None, log=None, dist_info=info)\n"
