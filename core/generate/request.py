@@ -3,8 +3,9 @@
 Frames: the mesh's coordinates are the world (metres, Z up). The object canonical frame
 has its origin at the bottom centre of the mesh's bounding box, Z up and +Y out of the
 object's front; ``front`` says which world direction that is ("+x", "-x", "+y", "-y"),
-or "auto": the candidates are spread over the four upright orientations and the
-ranking picks. ``object_frame`` gives the object canonical frame outright (a (4, 4)
+or "auto": read from the geometry (``core.objects.front``: a backrest decides; an
+object with no back faces the person, from a long side where it is elongated), its
+frame turned with the object's footprint, whatever the object's turn in the world. ``object_frame`` gives the object canonical frame outright (a (4, 4)
 object -> world matrix, upright), for callers that know it (the evaluation's scenes).
 The person starts at ``start_xy`` on the floor, facing ``facing_deg`` (degrees about
 +Z, 0 = facing world +Y, 90 = facing -X).
@@ -52,8 +53,9 @@ class GenerationRequest:
 @dataclass(frozen=True)
 class GenerationResult:
     """Candidates in the world frame (30 fps), their ranking scores (lower is better),
-    the best one's index, each candidate's object front (world direction, or "given"
-    for a request's ``object_frame``), and each candidate's guidance energy G alone
+    the best one's index, each candidate's object front (its world direction: "+x" ...
+    or "yaw N deg"; "given" for a request's ``object_frame``), and each candidate's
+    guidance energy G alone
     (the ranking score is G plus the contact penalty where the weights rank so)."""
 
     motions: tuple[Motion, ...]

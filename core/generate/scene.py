@@ -15,6 +15,7 @@ from core.generate.models import InteractionModels
 from core.generate.request import FRONTS, MAX_OBJECT_M, MAX_START_DISTANCE_M, MIN_OBJECT_M, GenerationRequest
 from core.motion.canonical import FloorTransform
 from core.motion.pose_state import STATE_SIZE
+from core.objects.front import estimate_front, object_frame_from_front
 from core.objects.point_cloud import MODEL_POINT_COUNT, sample_surface_points
 from core.skeleton import Skeleton
 
@@ -41,6 +42,15 @@ def object_frame_matrix(vertices: np.ndarray, front: str) -> np.ndarray:
     m[:3, :3] = rot
     m[:3, 3] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]
     return m
+
+
+def front_name(direction: np.ndarray) -> str:
+    """A world direction's name: "+x", "-x", "+y", "-y" for the axes, else "yaw N deg"
+    (degrees about +Z from world +Y, 90 = -X)."""
+    for name, axis in FRONTS.items():
+        if float(np.dot(direction, axis)) > 1 - 1e-9:
+            return name
+    return f"yaw {math.degrees(math.atan2(-direction[0], direction[1])):.0f} deg"
 
 
 def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> None:
@@ -97,8 +107,17 @@ def prepare_scene(request: GenerationRequest, models: InteractionModels) -> Prep
         raise InputError("num_samples must be at least 1")
     lo, hi = vertices.min(0), vertices.max(0)
     centre = (lo[:2] + hi[:2]) / 2
+    estimate = None
+    if request.object_frame is None and request.front == "auto":
+        # the front read from the geometry (a back decides; else the side facing the start)
+        estimate = estimate_front(vertices, faces, None if request.start_xy is None else np.asarray(request.start_xy))
     if request.start_xy is None:
-        away = np.array(FRONTS["-y" if request.front == "auto" else request.front])
+        if estimate is not None:
+            away = estimate.direction
+        elif request.object_frame is not None:
+            away = np.asarray(request.object_frame, dtype=np.float64)[:2, 1]
+        else:
+            away = np.array(FRONTS[request.front])
         start = centre + away * (models.settings.start_distance + float(np.linalg.norm(hi[:2] - lo[:2])) / 2)
     else:
         start = np.asarray(request.start_xy, dtype=np.float64)
@@ -119,12 +138,13 @@ def prepare_scene(request: GenerationRequest, models: InteractionModels) -> Prep
 
     if request.object_frame is not None:
         frames = {GIVEN_FRONT: _check_object_frame(request.object_frame)}
+    elif estimate is not None:
+        frames = {front_name(estimate.direction): object_frame_from_front(vertices, estimate)}
     else:
-        fronts = list(FRONTS) if request.front == "auto" else [request.front]
-        frames = {front: object_frame_matrix(vertices, front) for front in fronts}
+        frames = {request.front: object_frame_matrix(vertices, request.front)}
     names = list(frames)
     # one surface sample (the costly part on a dense mesh: every triangle's area), seen
-    # from each front's frame: the frames differ by a turn about the same origin
+    # from the object's frame
     world_points = sample_surface_points(vertices, faces, MODEL_POINT_COUNT, seed=request.seed).astype(np.float64)
     per_front = {}
     for front, world_from_object in frames.items():

@@ -15,6 +15,10 @@ def test_help_lists_subcommands():
     out = run("--help")
     assert out.returncode == 0
     assert "mocap" in out.stdout and "demo" in out.stdout
+    for command in ("prior-train", "prior-eval", "data", "data-report", "train", "sample", "eval", "metrics"):
+        assert command in out.stdout, command
+    assert "--approach-durations" in run("mocap", "--help").stdout
+    assert "--front" in run("eval", "--help").stdout
 
 
 def test_mocap_report(cmu_dir, cmu_dataset):

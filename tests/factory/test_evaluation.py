@@ -84,6 +84,6 @@ def test_a_scene_request_places_object_and_person_as_the_scene_says(front):
     if front == "given":
         assert prepared.fronts == ("given",) * 4
         np.testing.assert_allclose(poses[0], scene.object_pose, atol=1e-5)
-    else:  # the four fronts, the true one (+y of the canonical mesh) among them
-        assert prepared.fronts == ("+y", "-x", "-y", "+x")
-        np.testing.assert_allclose(poses[0], scene.object_pose, atol=1e-5)
+    else:  # the front read from the mesh (core.objects.front): one frame, at the object
+        assert len(set(prepared.fronts)) == 1
+        np.testing.assert_allclose(poses[:, :3, 3], np.repeat(scene.object_pose[None, :3, 3], 4, 0), atol=0.05)

@@ -1,9 +1,11 @@
 """The generation path gives the motions it gave before the restructuring (issue 14):
 twelve fixed scenes (six library objects per action, turned, moved, fronts auto and
 given, starts and facings given or default), four candidates each, against golden
-values recorded on the code before the move (``data/generation_golden.json``: every
-candidate's ranking score, the kept index, the fronts, sums of the joint positions and
-the kept motion's last pelvis position). Bit for bit on the machine that recorded them;
+values (``data/generation_golden.json``: every candidate's ranking score, the kept
+index, the fronts, sums of the joint positions and the kept motion's last pelvis
+position). The scenes with a front given keep the values recorded on the code before
+the move; those with ``front="auto"`` were recorded again when auto began reading the
+front from the geometry (issue 15, ``core.objects.front``; marked in the file). Bit for bit on the machine that recorded them;
 the tolerance leaves room for another CPU's float rounding."""
 
 from __future__ import annotations
