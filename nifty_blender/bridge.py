@@ -602,7 +602,7 @@ class _Step:
 @functools.lru_cache(maxsize=8)
 def _load_clip(path: str):
     cmu = core("factory.mocap.cmu")
-    folder = core("factory.mocap.dataset").default_mocap_dir()
+    folder = core("factory.mocap.cached_set").default_mocap_dir()
     if folder is None:
         raise input_error("the mocap stand-in needs ../shared/mocap/cmu (or NIFTY_MOCAP_DIR)")
     name = os.path.basename(path)[:-4]
@@ -611,7 +611,7 @@ def _load_clip(path: str):
 
 
 def _lift_clips() -> tuple[str, ...]:
-    folder = core("factory.mocap.dataset").default_mocap_dir()
+    folder = core("factory.mocap.cached_set").default_mocap_dir()
     if folder is None:
         return ()
     return tuple(sorted(f"lift/{n}" for n in os.listdir(os.path.join(folder, "lift")) if n.endswith(".bvh")))[:3]

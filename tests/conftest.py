@@ -25,7 +25,7 @@ def cmu_dir() -> Path:
 
 @pytest.fixture(scope="session")
 def cmu_dataset(cmu_dir):
-    from core.factory.mocap.dataset import load_mocap_dataset
+    from core.factory.mocap.cached_set import load_mocap_dataset
 
     return load_mocap_dataset(cmu_dir, _cache_dir())
 

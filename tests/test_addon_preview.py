@@ -376,7 +376,7 @@ def test_pin_feet_rotations_agree_with_forward_kinematics():
     """On a real CMU clip with artificial sliding (the root shaken back and forth), the
     new thigh and shin rotations put the knee and ankle where the IK says."""
     from core.io import cmu
-    from core.factory.mocap.dataset import default_mocap_dir
+    from core.factory.mocap.cached_set import default_mocap_dir
     from nifty_blender import foot_cleanup as fc
 
     info = cmu.ClipInfo("sit/13_01.bvh", "13_01", "13", "sit", "")

@@ -11,7 +11,7 @@ import tempfile
 
 CODE = """
 import resource, sys, time
-from core.factory.mocap.dataset import load_mocap_dataset
+from core.factory.mocap.cached_set import load_mocap_dataset
 t = time.perf_counter()
 d = load_mocap_dataset({mocap!r}, {cache!r})
 dt = time.perf_counter() - t

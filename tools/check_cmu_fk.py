@@ -13,7 +13,7 @@ import numpy as np
 from core.errors import NiftyError
 from core.io.bvh import read_bvh
 from core.factory.mocap.cmu import cmu_joint_positions, motion_from_cmu_bvh, read_manifest
-from core.factory.mocap.dataset import default_mocap_dir
+from core.factory.mocap.cached_set import default_mocap_dir
 
 TOLERANCE_M = 1e-3
 

@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from core.factory.mocap.dataset import load_mocap_dataset
+from core.factory.mocap.cached_set import load_mocap_dataset
 from core.skeleton import JOINT_NAMES, MIRROR_INDEX
 
 

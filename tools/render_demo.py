@@ -90,7 +90,7 @@ def _quiet():
 
 def write_png(path, image) -> None:
     """(H, W, 3) uint8 -> an RGB PNG: the one PNG writer, at the level for rendered frames."""
-    from core.factory.pictures.library import write_png as _write_png
+    from core.factory.pictures.library_sheet import write_png as _write_png
 
     _write_png(path, image, level=6)
 

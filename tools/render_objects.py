@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import argparse
 
-from core.factory.pictures.library import render_library, write_png
+from core.factory.pictures.library_sheet import render_library, write_png
 
 
 def main(argv: list[str] | None = None) -> None:

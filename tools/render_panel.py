@@ -19,7 +19,7 @@ spacings, property split at 40 %, aligned columns and rows joined) and drawn in 
 colours of the running Blender's theme: the shapes with numpy (anti-aliased signed
 distances), the text with Blender's own UI font through ``blf`` into a ``GPUOffScreen``
 (which works headless once a Workbench render has set up the GPU), written with
-``core.factory.pictures.library.write_png``. Icons are simple stand-in shapes.
+``core.factory.pictures.library_sheet.write_png``. Icons are simple stand-in shapes.
 """
 
 from __future__ import annotations
@@ -1010,7 +1010,7 @@ def rasterise(painter: Painter, w: int, h: int) -> np.ndarray:
 
 
 def render_picture(bpy, records, out: Path, width: int = 400, scale: float = 1.35) -> tuple[int, int]:
-    from core.factory.pictures.library import write_png
+    from core.factory.pictures.library_sheet import write_png
 
     init_gpu(bpy)
     theme = Theme(bpy)

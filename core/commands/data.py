@@ -58,7 +58,7 @@ def load_anchors(action: str, anchors_path: Path | None, mocap_dir: Path | None 
     if anchors_path is not None and anchors_path.suffix.lower() == ".json":
         anchors = [a for a in load_anchor_file(anchors_path) if a.action == action]
     else:
-        from core.factory.mocap.dataset import load_mocap_dataset
+        from core.factory.mocap.cached_set import load_mocap_dataset
 
         rows = read_anchor_list(anchors_path) if anchors_path is not None else None
         anchors = anchors_from_list(load_mocap_dataset(mocap_dir), rows, action=action)
@@ -75,7 +75,7 @@ def build_model(name: str, mocap_dir: Path | None = None, humor_weights: Path | 
 
         folder = humor_weights or Path(__file__).resolve().parents[1] / "weights" / "humor"
         return HumorReverseModel(load_humor(folder))
-    from core.factory.mocap.dataset import load_mocap_dataset
+    from core.factory.mocap.cached_set import load_mocap_dataset
     from core.factory.prior.database import MotionDatabase
     from core.factory.prior.matching import ReverseMotionMatching
 

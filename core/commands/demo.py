@@ -37,7 +37,7 @@ def _run(args: argparse.Namespace) -> int:
     from core.commands.demo_picture import write_motion_picture
     from core.generate import GenerationRequest, generate_interaction
     from core.geometry.mesh_distance import MeshQuery
-    from core.factory.mocap.dataset import default_mocap_dir
+    from core.factory.mocap.cached_set import default_mocap_dir
     from core.io.motion_bvh import write_motion_bvh
     from core.motion.motion import save_motion_npz
     from core.objects import make_object

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from core.motion.motion import Motion
-from core.factory.pictures.library import write_png
+from core.factory.pictures.library_sheet import write_png
 from core.factory.pictures.raster import Canvas
 from core.skeleton import PARENTS
 

@@ -27,7 +27,7 @@ def _run(args: argparse.Namespace) -> int:
             return 2
         return convert_one(args.convert, args.out)
     if args.approach_durations:
-        from core.factory.mocap.dataset import load_mocap_dataset
+        from core.factory.mocap.cached_set import load_mocap_dataset
         from core.factory.metrics.approach import print_approach_durations
 
         print_approach_durations(load_mocap_dataset(args.mocap_dir, args.cache_dir))
@@ -44,7 +44,7 @@ def convert_one(source: Path, out: Path) -> int:
 
 
 def report(mocap_dir: Path | None, cache_dir: Path | None) -> int:
-    from core.factory.mocap.dataset import load_mocap_dataset
+    from core.factory.mocap.cached_set import load_mocap_dataset
 
     start = time.perf_counter()
 

@@ -18,7 +18,7 @@ import torch
 
 
 def _default_mocap() -> str | None:
-    from core.factory.mocap.dataset import default_mocap_dir
+    from core.factory.mocap.cached_set import default_mocap_dir
 
     d = default_mocap_dir()
     return os.fspath(d) if d is not None else None
@@ -58,7 +58,7 @@ def add_parser(sub) -> None:
 
 def _run_train(a: argparse.Namespace) -> int:
     from core.errors import InputError
-    from core.factory.mocap.dataset import load_mocap_dataset
+    from core.factory.mocap.cached_set import load_mocap_dataset
     from core.factory.prior.humor.config import HumorConfig, HumorTrainConfig
     from core.factory.prior.humor.data import ReversedClips
     from core.factory.prior.humor.training import train_humor
@@ -81,8 +81,8 @@ def _run_train(a: argparse.Namespace) -> int:
 
 def _run_eval(args: argparse.Namespace) -> int:
     from core.factory.anchors.detect import read_anchor_list
-    from core.factory.mocap.dataset import load_mocap_dataset
-    from core.factory.prior.humor.evaluate import evaluate_rollouts
+    from core.factory.mocap.cached_set import load_mocap_dataset
+    from core.factory.prior.humor.anchor_rollouts import evaluate_rollouts
     from core.factory.prior.humor.weights import load_humor
 
     torch.set_num_threads(args.threads)

@@ -86,10 +86,10 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{len(shard)} {args.action} motions from {args.data}", file=sys.stderr)
     if args.component == "denoiser":
         from core.diffusion.denoiser import DenoiserConfig
-        from core.factory.training.denoiser import train_denoiser
+        from core.factory.training.denoiser_training import train_denoiser
         from core.diffusion.schedule import NoiseSchedule
         from core.diffusion.weights import save_denoiser
-        from core.factory.training.start_pose import start_pose_from_shard
+        from core.factory.training.start_pose_medoid import start_pose_from_shard
         from core.weights_store import save_component
 
         model_config = DenoiserConfig(
@@ -109,7 +109,7 @@ def _run(args: argparse.Namespace) -> int:
     from core.weights_store import save_component
     from core.errors import InputError
     from core.field.model import FieldConfig
-    from core.factory.training.field import FieldTrainConfig, train_field
+    from core.factory.training.field_training import FieldTrainConfig, train_field
 
     if args.denoiser is None:
         raise InputError("training a field needs --denoiser (the folder of the trained denoiser)")

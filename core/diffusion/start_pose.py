@@ -1,7 +1,7 @@
 """The standing pose a generated motion starts from: a weights component.
 
 Saved as ``start_pose`` in a weights folder (``python -m core train denoiser`` writes the
-medoid of the training motions' first poses: ``core.factory.training.start_pose``).
+medoid of the training motions' first poses: ``core.factory.training.start_pose_medoid``).
 """
 
 from __future__ import annotations

@@ -28,7 +28,7 @@ def test_whole_set_loads(cmu_dataset):
 
 
 def test_cache_reloads_identically(cmu_dir, cmu_dataset, tmp_path):
-    from core.factory.mocap.dataset import load_mocap_dataset
+    from core.factory.mocap.cached_set import load_mocap_dataset
     from tests.conftest import _cache_dir
 
     again = load_mocap_dataset(cmu_dir, _cache_dir())
@@ -37,7 +37,7 @@ def test_cache_reloads_identically(cmu_dir, cmu_dataset, tmp_path):
 
 
 def test_cache_rebuilds_when_sources_change(tmp_path, cmu_dir):
-    from core.factory.mocap.dataset import load_mocap_dataset
+    from core.factory.mocap.cached_set import load_mocap_dataset
 
     src = tmp_path / "mocap" / "sit"
     src.mkdir(parents=True)

@@ -11,10 +11,10 @@ import torch
 
 from core.factory.data.mapped import map_npz_member, open_dataset_dir
 from core.factory.data.shard import load_dataset_dir
-from core.factory.training.denoiser import train_denoiser
+from core.factory.training.denoiser_training import train_denoiser
 from core.factory.training.loop import TrainConfig
 from core.errors import MotionFormatError
-from core.factory.training.field import distinct_poses, valid_poses
+from core.factory.training.field_training import distinct_poses, valid_poses
 
 from tiny_models import tiny_config, tiny_shard
 

@@ -10,7 +10,7 @@ import torch
 from core.factory.training.loop import TrainConfig
 from core.field.model import FieldConfig, InteractionField, NearestAnchorField
 from core.field.pose import from_object_frame, simplified_last_pose, to_object_frame
-from core.factory.training.field import FieldTrainConfig, build_bank, field_errors, random_rigid, train_field, valid_poses
+from core.factory.training.field_training import FieldTrainConfig, build_bank, field_errors, random_rigid, train_field, valid_poses
 
 from tiny_models import tiny_denoiser, tiny_shard
 

@@ -206,7 +206,7 @@ def test_training_resumes_from_checkpoint(clips, tmp_path):
 def test_rollout_evaluation_is_seeded_and_keeps_bones(trained):
     from types import SimpleNamespace
 
-    from core.factory.prior.humor.evaluate import evaluate_rollouts
+    from core.factory.prior.humor.anchor_rollouts import evaluate_rollouts
 
     walk = synthetic_walk(200)
     dataset = SimpleNamespace(clips=[SimpleNamespace(info=SimpleNamespace(clip="walk"), motion=walk)])

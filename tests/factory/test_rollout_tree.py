@@ -160,7 +160,7 @@ def test_data_report_counts_empty_trees_and_why(tmp_path):
     report = data_report(tmp_path / "empty", sample=8, surface_sample=0, real_skate=0.05)
     assert report["counts"]["units"] == 4 and report["counts"]["empty_units"] == 4
     assert report["counts"]["sequences"] == {"train": 0, "val": 0} and report["prune_reasons"]["stationary"] > 0
-    from core.factory.mocap.dataset import default_mocap_dir
+    from core.factory.mocap.cached_set import default_mocap_dir
 
     if default_mocap_dir() is not None:   # the command compares with real CMU walking
         assert cli_main(["data-report", str(tmp_path / "empty"), "--json", "--plots", str(tmp_path / "plots")]) == 0

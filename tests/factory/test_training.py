@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from core.factory.training.denoiser import train_denoiser
+from core.factory.training.denoiser_training import train_denoiser
 from core.factory.training.loop import TrainConfig
 from core.diffusion.schedule import NoiseSchedule
 from core.diffusion.weights import load_denoiser, load_schedule, save_denoiser
@@ -48,7 +48,7 @@ def test_torchrun_two_processes_match_one_process_with_the_whole_batch(tmp_path)
         "import json, sys, torch\n"
         f"sys.path.insert(0, {str(TESTS)!r}); sys.path.insert(0, {str(REPO)!r})\n"
         "torch.set_num_threads(1)\n"
-        "from core.factory.training.denoiser import train_denoiser\nfrom core.factory.training.loop import TrainConfig, init_distributed\n"
+        "from core.factory.training.denoiser_training import train_denoiser\nfrom core.factory.training.loop import TrainConfig, init_distributed\n"
         "from tiny_models import tiny_config, tiny_shard\n"
         "info = init_distributed()\n"
         "_, losses = train_denoiser(tiny_shard(), tiny_config(), TrainConfig(steps=5, batch_size=8, log_every=1000,"
@@ -69,7 +69,7 @@ def test_torchrun_two_processes_match_one_process_with_the_whole_batch(tmp_path)
 
 @pytest.fixture()
 def weights_dir(tmp_path):
-    from core.factory.training.start_pose import start_pose_from_shard
+    from core.factory.training.start_pose_medoid import start_pose_from_shard
     from core.field.model import FieldConfig, InteractionField
 
     shard = tiny_shard()
@@ -130,7 +130,8 @@ def test_generate_interaction_end_to_end(weights_dir):
                             weights_dir=str(weights_dir))
     res = generate_interaction(req)
     assert len(res.motions) == 4 and res.scores.shape == (4,) and res.best == int(np.argmin(res.scores))
-    assert set(res.fronts) == {"+x", "-x", "+y", "-y"}
+    # auto: the box has no back, so it faces the start (1, -1), below it in -y
+    assert set(res.fronts) == {"-y"}
     m = res.best_motion
     assert m.fps == 30.0 and m.num_frames == 30
     # the motion starts where the character stands, in the world frame

@@ -13,7 +13,7 @@ from core.geometry.validate import OBJECT_MAX_EXTENT_M, OBJECT_MIN_EXTENT_M, che
 from core.objects import (
     OBJECT_KINDS, canonicalize_mesh, kinds_for, make_object, sample_surface_points,
 )
-from core.factory.pictures.library import render_object, write_png
+from core.factory.pictures.library_sheet import render_object, write_png
 
 
 def _box(extents=(0.4, 0.3, 0.5)):

@@ -174,7 +174,7 @@ def build_standin_shard(
         max_clips: use only the first clips (tests).
     """
     if clips is None:
-        from core.factory.mocap.dataset import load_mocap_dataset
+        from core.factory.mocap.cached_set import load_mocap_dataset
 
         clips = load_mocap_dataset().by_category(action)
     clips = list(clips)[:max_clips]

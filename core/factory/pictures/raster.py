@@ -1,5 +1,5 @@
 """Tiny raster plots without matplotlib (not installed in the project's environment):
-lines and dots on a numpy canvas, written as PNG by core.factory.pictures.library.write_png."""
+lines and dots on a numpy canvas, written as PNG by core.factory.pictures.library_sheet.write_png."""
 
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ class Canvas:
         self.line(list(x) + [x[0]], list(y) + [y[0]], color, width)
 
     def save(self, path) -> None:
-        from core.factory.pictures.library import write_png
+        from core.factory.pictures.library_sheet import write_png
 
         write_png(path, np.ascontiguousarray(self.img))
 

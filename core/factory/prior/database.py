@@ -148,7 +148,7 @@ class MotionDatabase:
             digest.update(np.ascontiguousarray(c.motion.root_translation[::7]).tobytes())
         path = None
         if cache_dir is not None:
-            from core.factory.mocap.dataset import default_cache_dir
+            from core.factory.mocap.cached_set import default_cache_dir
 
             root = default_cache_dir() if cache_dir == "default" else Path(cache_dir)
             path = root / f"matching-db-{digest.hexdigest()[:16]}.npz"

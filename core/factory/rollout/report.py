@@ -53,7 +53,7 @@ def _unit_files(root: Path) -> list[Path]:
 
 
 def real_walking_skate(windows: int = 150) -> float:
-    from core.factory.mocap.dataset import load_mocap_dataset
+    from core.factory.mocap.cached_set import load_mocap_dataset
 
     vals = []
     for clip in load_mocap_dataset().by_category("locomotion"):

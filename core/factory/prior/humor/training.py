@@ -3,7 +3,7 @@
     python -m core prior-train --out RUN_DIR [--mocap DIR] [--steps N]
         [--threads T] [--device cuda] [--batch B] [--seq-len L]
 
-The loop is ``core.factory.training.denoiser.run_training`` (AdamW, gradient clipping,
+The loop is ``core.factory.training.denoiser_training.run_training`` (AdamW, gradient clipping,
 resumable ``checkpoint.pt`` every ``checkpoint_every`` steps, DDP under torchrun): run
 the same command again with the same RUN_DIR to resume. Each step draws its batch of
 reversed windows, its scheduled-sampling choices and its reparameterisation noise from
