@@ -9,9 +9,9 @@ What it does, in order:
    relative ones, so it cannot clash with another extension's top-level ``core`` in
    Blender's shared site-packages); the model weights (``core/weights``) and the body
    template travel inside it; the command-line parts of core are left out;
-2. collects the wheels the add-on needs (torch CPU, trimesh, scipy, rtree; Blender
-   ships numpy) for each platform into ``wheels/`` and lists them in the staged
-   manifest. Each wheel is taken from a local wheel folder first (``--wheel-dir``, then
+2. collects the wheels the add-on needs (torch CPU, trimesh, scipy, rtree, and
+   typing_extensions for torch; Blender ships numpy) for each platform into ``wheels/``
+   and lists them in the staged manifest. Each wheel is taken from a local wheel folder first (``--wheel-dir``, then
    the folders in ``PIP_FIND_LINKS``), else downloaded with ``pip download``: torch for
    Linux from the PyTorch CPU index (``--torch-index``; PyPI's Linux torch is the CUDA
    build), everything else from your configured index (PyPI). ``--no-download`` uses the
@@ -64,7 +64,10 @@ PIP_PLATFORMS = {
 # index (PyPI's Linux torch is the CUDA build and needs the nvidia-* wheels); on Windows
 # and macOS PyPI's torch is the CPU build.
 TORCH_VERSION = "2.13.0"
-OTHER_REQUIREMENTS = ["trimesh==5.2.5", "scipy==1.17.1", "rtree==1.4.1"]
+# typing_extensions: torch imports it on start-up and Blender's Python does not have it (the
+# wheels go in with --no-deps; torch's other dependencies, sympy, networkx, jinja2, fsspec,
+# filelock, are only used by torch.compile, the hub and the like, never by the add-on).
+OTHER_REQUIREMENTS = ["trimesh==5.2.5", "scipy==1.17.1", "rtree==1.4.1", "typing_extensions==4.16.0"]
 TORCH_CPU_INDEX = "https://download.pytorch.org/whl/cpu"
 PYTHON_VERSION = "3.11"  # Blender 4.2-4.5 ship Python 3.11
 
