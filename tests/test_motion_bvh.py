@@ -1,9 +1,10 @@
 """Our motions exported as BVH: round trip, and Blender's own importer puts every joint
-where core had it."""
+where core had it; metres by default, centimetres on request, End Sites on the leaves."""
 
 import numpy as np
 import pytest
 
+from core.io.bvh import read_bvh
 from core.io.motion_bvh import read_motion_bvh, write_motion_bvh
 from core.skeleton import JOINT_NAMES
 
@@ -38,3 +39,20 @@ def test_blender_importer_reads_it_back(tmp_path, clip_motion):
         for name in ("pelvis", "left_knee", "right_wrist", "head", "left_foot"):
             head = arm.matrix_world @ arm.pose.bones[name].head
             np.testing.assert_allclose(np.array(head), joints[frame, JOINT_NAMES.index(name)], atol=1e-3)
+
+
+def test_units_and_end_sites(tmp_path, clip_motion):
+    write_motion_bvh(tmp_path / "m.bvh", clip_motion)
+    write_motion_bvh(tmp_path / "cm.bvh", clip_motion, units="cm")
+    metres, centimetres = read_bvh(tmp_path / "m.bvh"), read_bvh(tmp_path / "cm.bvh")
+    ends = [j for j in metres.joints if j.is_end_site]
+    assert len(ends) == 5  # the toes, the head, the wrists
+    np.testing.assert_allclose(centimetres.values[:, :3], 100.0 * metres.values[:, :3], atol=1e-4)
+    np.testing.assert_allclose(centimetres.values[:, 3:], metres.values[:, 3:], atol=1e-6)
+    np.testing.assert_allclose([j.offset for j in centimetres.joints], [100.0 * np.asarray(j.offset)
+                                                                        for j in metres.joints], atol=1e-4)
+    assert 0.5 < metres.values[0, 1] < 1.5  # the pelvis about a metre up
+    back = read_motion_bvh(tmp_path / "cm.bvh", units="cm")
+    assert np.abs(back.joints() - clip_motion.joints()).max() < 1e-4
+    with pytest.raises(ValueError, match="units"):
+        write_motion_bvh(tmp_path / "x.bvh", clip_motion, units="inch")
