@@ -12,20 +12,18 @@ small meshes (triangles, quads with a concave one, mixed, n-gons, a modifier).
 
 Generation uses the TEST STAND-IN generator (NIFTY_GENERATOR=mocap-standin, set by
 test_addon_helpers), as in test_addon.py; scripts/bench_addon.py times the real model.
+The big box comes from tests/addon_bigbox.py (shared with that script).
 """
 
 from __future__ import annotations
 
 import math
-import sys
 import time
 
 import numpy as np
 import pytest
+from addon_bigbox import add_big_box, peak_rss_mb, reset_peak_rss
 from test_addon_helpers import REPO, add_chair, bpy, bpy_exit_guard, fresh_scene, scene_dump, world_heads  # noqa: F401
-
-sys.path.insert(0, str(REPO / "scripts"))
-from bench_addon import add_big_box, peak_rss_mb, reset_peak_rss  # noqa: E402
 
 SHARED_CMU = REPO.parent / "shared" / "mocap" / "cmu"
 needs_mocap = pytest.mark.skipif(not SHARED_CMU.is_dir(), reason="../shared/mocap/cmu is not present")

@@ -1,7 +1,8 @@
 """The README's picture of the NIFTY sidebar tab (scripts/render_panel.py, bpy 4.5 wheel):
-the panels' real draw() recorded through the stand-in layout shows what the panels
-should (operator names from their bl_label, property names and values from the RNA),
-unknown layout calls and properties fail loudly, and the whole script writes a PNG."""
+the panels' real draw() recorded through the stand-in layout (tests/panel_recording.py,
+which the script loads) shows what the panels should (operator names from their
+bl_label, property names and values from the RNA), unknown layout calls and properties
+fail loudly, and the whole script, run as a tool in its own process, writes a PNG."""
 
 from __future__ import annotations
 
@@ -10,11 +11,9 @@ import subprocess
 import sys
 
 import numpy as np
+import panel_recording
 import pytest
 from test_addon_helpers import REPO, bpy, bpy_exit_guard, fresh_scene  # noqa: F401
-
-sys.path.insert(0, str(REPO / "scripts"))
-import render_panel  # noqa: E402
 
 
 def _by_id(records):
@@ -22,7 +21,7 @@ def _by_id(records):
 
 
 def _widgets(record):
-    return list(render_panel.iter_widgets(record.layout))
+    return list(panel_recording.iter_widgets(record.layout))
 
 
 def _prop(record, identifier):
@@ -34,10 +33,10 @@ def test_main_panel_records_the_real_labels_and_values():
     from nifty_blender import operators
 
     fresh_scene()
-    records = _by_id(render_panel.record_panels(bpy.context))
+    records = _by_id(panel_recording.record_panels(bpy.context))
     assert list(records) == ["NIFTY_PT_main", "NIFTY_PT_preview", "NIFTY_PT_bone_map"]
     main = records["NIFTY_PT_main"]
-    shown = render_panel.texts(main.layout)
+    shown = panel_recording.texts(main.layout)
     # Operator buttons say their operator's bl_label (unless the panel gives a text).
     for cls in (operators.NIFTY_OT_generate_sit, operators.NIFTY_OT_generate_lift, operators.NIFTY_OT_preview_sit,
                 operators.NIFTY_OT_preview_lift, operators.NIFTY_OT_add_character):
@@ -63,7 +62,7 @@ def test_main_panel_records_the_real_labels_and_values():
     assert chair.op_props == {"kind": "chair"}
     # Closed by default: drawn as its header only.
     assert records["NIFTY_PT_bone_map"].closed and records["NIFTY_PT_bone_map"].layout is None
-    assert "Preview Sit / Lift shows candidates here" in render_panel.texts(records["NIFTY_PT_preview"].layout)
+    assert "Preview Sit / Lift shows candidates here" in panel_recording.texts(records["NIFTY_PT_preview"].layout)
 
 
 def test_scene_values_and_preview_candidates_show():
@@ -80,13 +79,13 @@ def test_scene_values_and_preview_candidates_show():
                                scores=np.array([0.5, 0.25, 0.75]), best=1, chosen=2, seed=7)
     preview.set_data(data)
     try:
-        records = _by_id(render_panel.record_panels(bpy.context))
+        records = _by_id(panel_recording.record_panels(bpy.context))
     finally:
         preview.clear()
     main = records["NIFTY_PT_main"]
-    assert "Using: Chair" in render_panel.texts(main.layout)
+    assert "Using: Chair" in panel_recording.texts(main.layout)
     assert _prop(main, "character").value == rig.name
-    shown = render_panel.texts(records["NIFTY_PT_preview"].layout)
+    shown = panel_recording.texts(records["NIFTY_PT_preview"].layout)
     assert "Sit Chair: 3 candidates, seed 7" in shown
     assert "#1  score 0.25 (best)" in shown and "Apply #2" in shown and "Clear Preview" in shown
     picks = [w for w in _widgets(records["NIFTY_PT_preview"]) if w.identifier == "nifty.preview_pick"]
@@ -96,8 +95,8 @@ def test_scene_values_and_preview_candidates_show():
 
 def test_recording_layout_refuses_what_it_does_not_draw():
     fresh_scene()
-    render_panel.record_panels(bpy.context)  # loads the icon names
-    layout = render_panel.RecordingLayout()
+    panel_recording.record_panels(bpy.context)  # loads the icon names
+    layout = panel_recording.RecordingLayout()
     s = bpy.context.scene.nifty
     with pytest.raises(AttributeError, match="template_list"):
         layout.template_list
