@@ -44,7 +44,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--frame", type=int, default=None, help="first frame of the motion (default: current)")
     p.add_argument("--nla", action="store_true", help="push the Actions to NLA tracks")
     p.add_argument("--out", help="save the result as this .blend (default: do not save)")
-    p.add_argument("--bvh", help="also write the keyed motion as BVH")
+    p.add_argument("--bvh", help="also write the keyed motion as BVH (our 22 joints, Y up, End Sites; "
+                                 "the scene's frame rate)")
+    p.add_argument("--bvh-units", choices=("m", "cm"), default="m",
+                   help="units of the BVH file: metres (default; Blender's importer at scale 1) or centimetres")
     return p
 
 
@@ -59,7 +62,7 @@ def _addon():
     if __package__:
         return importlib.import_module(__package__)
     for name, mod in list(sys.modules.items()):
-        if name.startswith("bl_ext.") and name.count(".") == 2 and hasattr(mod, "bridge"):
+        if name.startswith("bl_ext.") and name.count(".") == 2 and hasattr(mod, "job"):
             return mod
     here = os.path.dirname(os.path.abspath(__file__))
     parent, name = os.path.split(here)
@@ -72,7 +75,9 @@ class BatchError(Exception):
     pass
 
 
-def run(args) -> list[str]:
+def run(args, generator=None) -> list[str]:
+    """Open, generate, key, save. ``generator``: the generator of the jobs (None: the
+    registered runtime's, i.e. the product's; tests pass their stand-in)."""
     import bpy
 
     if args.blend:
@@ -82,8 +87,10 @@ def run(args) -> list[str]:
     addon = _addon()
     if not hasattr(bpy.types.Scene, "nifty"):
         addon.register()
-    bridge = importlib.import_module(addon.__name__ + ".bridge")
-    prefs_mod = importlib.import_module(addon.__name__ + ".preferences")
+    job_mod = importlib.import_module(addon.__name__ + ".job")
+    errors = importlib.import_module(addon.__name__ + ".core_access")
+    export = importlib.import_module(addon.__name__ + ".bvh_export")
+    scene_read = importlib.import_module(addon.__name__ + ".scene_read")
     context = bpy.context
     scene = context.scene
     settings = scene.nifty
@@ -107,20 +114,19 @@ def run(args) -> list[str]:
             raise BatchError(f"no object named {args.armature!r} (armatures in the file: "
                              f"{', '.join(o.name for o in bpy.data.objects if o.type == 'ARMATURE') or 'none'})")
     targets = [t.strip() for group in args.target for t in group.split(",") if t.strip()]
-    prefs = prefs_mod.get_preferences(context).as_dict()
     done = []
     for name in targets:
         target = bpy.data.objects.get(name)
         if target is None:
             raise BatchError(f"no object named {name!r} in the file")
         try:
-            inputs = bridge.gather_inputs(context, settings, args.action, target=target, armature=armature,
-                                          prefs=prefs)
-            job = bridge.GenerationJob(inputs)
+            job = job_mod.new_job(context, args.action, target=target, armature=armature, settings=settings,
+                                  generator=generator)
+            inputs = job.inputs
             job.run()
             action, _ = job.apply(context)
         except Exception as exc:  # noqa: BLE001
-            if bridge.is_user_error(exc):
+            if errors.is_user_error(exc):
                 raise BatchError(f"{name}: {exc}") from exc
             raise
         print(f"nifty batch: {name}: keyed '{action.name}' on '{inputs.armature_name}' "
@@ -130,7 +136,8 @@ def run(args) -> list[str]:
             if len(targets) > 1:
                 root, ext = os.path.splitext(args.bvh)
                 path = f"{root}_{bpy.path.clean_name(name)}{ext or '.bvh'}"
-            bridge.write_bvh(job.result.motions[job.result.best], path, fps=bridge.scene_fps(scene))
+            export.write_bvh(job.result.motions[job.result.best], path, fps=scene_read.scene_fps(scene),
+                             units=args.bvh_units)
             print(f"nifty batch: wrote {path}", flush=True)
         done.append(action.name)
     if args.out:
@@ -139,14 +146,16 @@ def run(args) -> list[str]:
     return done
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, generator=None) -> int:
+    """The command line (``argv``: Blender's or Python's, ours after '--' if any).
+    ``generator``: see :func:`run`."""
     argv = sys.argv if argv is None else argv
     try:
         args = _parser().parse_args(_script_args(argv))
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
         return int(exc.code or 0)
     try:
-        run(args)
+        run(args, generator)
     except BatchError as exc:
         print(f"nifty batch: error: {exc}", file=sys.stderr, flush=True)
         return 1

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .retarget import JOINT_INDEX
+from .joints import JOINT_INDEX
 
 # (toe, ankle) joint indices of each foot: left, right.
 FEET = ((JOINT_INDEX["left_foot"], JOINT_INDEX["left_ankle"]),

@@ -13,7 +13,7 @@ class NIFTY_PT_main(bpy.types.Panel):
     bl_category = "NIFTY"
 
     def draw(self, context):
-        from . import bridge
+        from .scene_read import default_target, scene_fps
 
         layout = self.layout
         layout.use_property_split = True
@@ -24,7 +24,7 @@ class NIFTY_PT_main(bpy.types.Panel):
         col = layout.column(align=True)
         col.prop(s, "target")
         if s.target is None:
-            t = bridge.default_target(context, s)
+            t = default_target(context, s)
             col.label(text=f"Using: {t.name}" if t is not None else "Select a mesh", icon="INFO")
         col.prop(s, "object_front")
         col = layout.column(align=True)
@@ -37,7 +37,7 @@ class NIFTY_PT_main(bpy.types.Panel):
 
         col = layout.column(align=True)
         col.prop(s, "duration")
-        col.label(text=f"{bridge.scene_fps(context.scene):g} fps (the scene's)")
+        col.label(text=f"{scene_fps(context.scene):g} fps (the scene's)")
         col.prop(s, "candidates")
         col.prop(s, "seed")
         col.prop(s, "steps", text="Quality (steps)")
@@ -86,8 +86,8 @@ class NIFTY_PT_preview(bpy.types.Panel):
         s = context.scene.nifty
         layout.prop(s, "auto_preview")
         data = preview.get()
-        if preview.STORE.message:
-            layout.label(text=preview.STORE.message, icon="INFO")
+        if preview.message():
+            layout.label(text=preview.message(), icon="INFO")
         if data is None:
             layout.label(text="Preview Sit / Lift shows candidates here")
             return
@@ -120,11 +120,13 @@ class NIFTY_PT_bone_map(bpy.types.Panel):
     bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
-        from . import bridge, retarget
+        from .bone_mapping import check_bone_rows
+        from .joints import REQUIRED_JOINTS
+        from .scene_read import default_armature
 
         layout = self.layout
         wm = context.window_manager.nifty
-        arm = bridge.default_armature(context, context.scene.nifty)
+        arm = default_armature(context, context.scene.nifty)
         if arm is None:
             layout.label(text="Pick a Character (an armature) first", icon="INFO")
             return
@@ -133,13 +135,13 @@ class NIFTY_PT_bone_map(bpy.types.Panel):
             layout.label(text=f"Fill the editor to map '{arm.name}'", icon="INFO")
             return
         rows = {r.joint: r.bone for r in wm.bone_rows}
-        check = retarget.check_bone_rows(rows, [b.name for b in arm.data.bones])
+        check = check_bone_rows(rows, [b.name for b in arm.data.bones])
         dup = {j for joints in check.duplicated.values() for j in joints}
         col = layout.column(align=True)
         for r in wm.bone_rows:
             row = col.row(align=True)
             row.alert = r.joint in check.missing or r.joint in dup or r.joint in check.unknown
-            required = r.joint in retarget.REQUIRED_JOINTS
+            required = r.joint in REQUIRED_JOINTS
             row.prop_search(r, "bone", arm.data, "bones", text=r.joint + (" *" if required else ""))
         box = layout.box()
         if check.ok:

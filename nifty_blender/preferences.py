@@ -77,7 +77,9 @@ class Preferences:
 
     @property
     def bone_map_dir(self) -> str:
-        return os.path.join(self.cache_dir, "bone_maps")
+        """The bone-map preset folder: $NIFTY_BONE_MAP_DIR, else ``<cache>/bone_maps``.
+        (Read through :func:`nifty_blender.character.available_bone_maps` only.)"""
+        return os.environ.get("NIFTY_BONE_MAP_DIR") or os.path.join(self.cache_dir, "bone_maps")
 
     def as_dict(self) -> dict:
         return {"device": self.device, "threads": self.threads, "weights_dir": self.weights_dir,

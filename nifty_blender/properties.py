@@ -24,25 +24,13 @@ FRONT_ITEMS = (
 _BONE_MAP_ITEMS: list = []  # kept alive: Blender needs the strings to outlive the callback
 
 
-def sync_user_map_dir(context=None) -> None:
-    """Point retarget at the preferences' preset folder (so presets are listed/detected)."""
-    from . import retarget
-    from .preferences import get_preferences
-
-    try:
-        retarget.set_user_map_dir(get_preferences(context).bone_map_dir)
-    except Exception:  # drawing must never fail on a preferences problem
-        pass
-
-
 def _bone_map_items(self, context):
-    from . import retarget
+    from .character import available_bone_maps
 
-    sync_user_map_dir(context)
     items = [("AUTO", "Auto", "Detect the rig from its bone names")]
     try:
-        maps = retarget.load_bone_maps()
-    except Exception:  # a broken built-in map must not break drawing
+        maps = available_bone_maps(context)
+    except Exception:  # a broken built-in map or preferences problem must not break drawing
         maps = {}
     for name, m in sorted(maps.items()):
         items.append((name, name, m.description or name))

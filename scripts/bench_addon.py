@@ -92,8 +92,7 @@ _ENABLE = (
 
 
 def enable_figures() -> dict:
-    out = subprocess.run([sys.executable, "-c", _ENABLE], capture_output=True, text=True, timeout=300,
-                         env={**os.environ, "NIFTY_GENERATOR": "nifty"})
+    out = subprocess.run([sys.executable, "-c", _ENABLE], capture_output=True, text=True, timeout=300)
     if out.returncode != 0:
         raise RuntimeError(out.stderr[-2000:])
     import ast
@@ -113,15 +112,16 @@ def _generate_sit(bpy) -> float:
 
 def preview_refresh(bpy) -> dict:
     """A slider move -> the debounced regeneration, ticked like the timer does."""
-    from nifty_blender import preview
+    from nifty_blender import job, preview, runtime
 
     context = bpy.context
     s = context.scene.nifty
     before = preview.get()
     assert before is not None and s.auto_preview
     s.guidance = 1.5  # the update callback schedules the regeneration (0.8 s pause)
-    assert preview.DEBOUNCE.due is not None, "moving the slider did not schedule a regeneration"
-    due = preview.DEBOUNCE.due
+    debounce = runtime.state().debounce
+    assert debounce.due is not None, "moving the slider did not schedule a regeneration"
+    due = debounce.due
     ticks, t0 = 0, time.perf_counter()
     wait = preview.tick(context, now=due)  # the first tick after the pause: starts the job
     ticks += 1
@@ -132,10 +132,10 @@ def preview_refresh(bpy) -> dict:
     if bpy.app.timers.is_registered(preview._timer):
         bpy.app.timers.unregister(preview._timer)
     after = preview.get()
-    assert after is not None and after is not before and after.job is not before.job, preview.STORE.message
+    assert after is not None and after is not before and after.job is not before.job, preview.message()
     return {"compute_s": round(compute, 3), "ticks": ticks,
-            "wall_in_blender_s": round(compute + (ticks - 1) * preview.TICK_INTERVAL_S, 3),
-            "plus_debounce_pause_s": preview.REGEN_DELAY_S, "candidates": after.num_candidates}
+            "wall_in_blender_s": round(compute + (ticks - 1) * job.TICK_INTERVAL_S, 3),
+            "plus_debounce_pause_s": runtime.REGEN_DELAY_S, "candidates": after.num_candidates}
 
 
 def main(argv=None) -> int:
@@ -143,7 +143,6 @@ def main(argv=None) -> int:
     p.add_argument("--per-side", type=int, default=578, help="quads per box side and row (578: 2.0 M faces)")
     p.add_argument("--json", action="store_true", help="also print all figures as one JSON line")
     args = p.parse_args(argv)
-    os.environ["NIFTY_GENERATOR"] = "nifty"  # the product's generator, whatever the caller set
     figures = {"omp_num_threads": os.environ.get("OMP_NUM_THREADS"), "cpu_count": os.cpu_count()}
 
     figures["enable"] = e = enable_figures()
@@ -153,10 +152,9 @@ def main(argv=None) -> int:
     import bpy
 
     sys.path.insert(0, str(REPO))
-    sys.path.insert(0, str(REPO / "scripts"))
     bpy.ops.wm.read_factory_settings(use_empty=True)  # the only reset in this process
     import nifty_blender
-    from nifty_blender import bridge
+    from nifty_blender import job, scene_read
 
     nifty_blender.register()
     scene = bpy.context.scene
@@ -179,7 +177,7 @@ def main(argv=None) -> int:
     print(f"Generate Sit (NIFTY character + library chair, {s.candidates} candidates x {s.steps} steps, real model): "
           f"first press {cold:.2f} s (loads {loads}), second {warm:.2f} s", flush=True)
     with Step() as st:
-        bridge.gather_inputs(bpy.context, s, "sit")
+        job.gather_inputs(bpy.context, s, "sit")
     figures["gather_inputs_chair"] = st.figure()
 
     figures["preview_refresh"] = r = preview_refresh(bpy)
@@ -200,11 +198,11 @@ def main(argv=None) -> int:
     chair.hide_set(True)
     s.target = big
     with Step() as st:
-        verts_w, tris = bridge.mesh_world_arrays(big, bpy.context.evaluated_depsgraph_get())
+        verts_w, tris = scene_read.mesh_world_arrays(big, bpy.context.evaluated_depsgraph_get())
     figures["big_mesh_world_arrays"] = {**st.figure(), "triangles": len(tris)}
     del verts_w, tris
     with Step() as st:
-        inputs = bridge.gather_inputs(bpy.context, s, "sit")
+        inputs = job.gather_inputs(bpy.context, s, "sit")
     figures["big_gather_inputs"] = {**st.figure(), "triangles": len(inputs.faces)}
     print(f"2M target: mesh conversion {figures['big_mesh_world_arrays']['seconds']:.2f} s; gather inputs "
           f"{st.seconds:.2f} s, {len(inputs.faces):,} triangles, peak RSS {st.peak_mb:.0f} MB "

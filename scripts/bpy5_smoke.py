@@ -10,10 +10,11 @@ actions: ``action.layers[0].strips[0].channelbag(slot).fcurves``; 5.0 has no
 armature, that the character's own animation is untouched, and, once more with Push
 to NLA, that the new action lands on an NLA strip with its slot.
 
-Generation uses the TEST STAND-IN generator (NIFTY_GENERATOR=mocap-standin: a captured
-CMU sit clip moved so that it ends on the chair) when ``../shared/mocap/cmu`` (or
+Generation uses the add-on tests' STAND-IN generator (tests/addon_standin.py: a
+captured CMU sit clip moved so that it ends on the chair, put on the registered add-on
+through the job runner's generator hook) when ``../shared/mocap/cmu`` (or
 NIFTY_MOCAP_DIR) is there, else the real model with the shipped weights (few candidates
-and steps, to stay quick). An explicit NIFTY_GENERATOR is respected.
+and steps, to stay quick). ``--generator nifty|mocap-standin`` chooses explicitly.
 
 Prints one JSON line (``"ok": true|false`` plus what was measured) and exits 0 on
 success, 1 on a failed check or an error, 2 when bpy is missing or not 5.x
@@ -47,6 +48,17 @@ class CheckFailed(AssertionError):
     pass
 
 
+def _standin():
+    """tests/addon_standin.py, loaded by path (the stand-in generator lives with the tests)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("addon_standin", REPO / "tests" / "addon_standin.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # (dataclasses look their module up)
+    spec.loader.exec_module(module)
+    return module
+
+
 def check(cond, what: str, checks: list) -> None:
     checks.append(what)
     if not cond:
@@ -77,6 +89,8 @@ def curve_dump(action) -> dict:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--any-version", action="store_true", help="run even if bpy is not 5.x")
+    ap.add_argument("--generator", choices=("auto", "nifty", "mocap-standin"), default="auto",
+                    help="auto: the CMU stand-in where the shared mocap is, else the real model")
     args = ap.parse_args(argv)
 
     result: dict = {"ok": False, "python": sys.version.split()[0]}
@@ -95,9 +109,9 @@ def main(argv=None) -> None:
     if str(REPO) not in sys.path:
         sys.path.insert(0, str(REPO))
     mocap = Path(os.environ.get("NIFTY_MOCAP_DIR") or REPO.parent / "shared" / "mocap" / "cmu")
-    if "NIFTY_GENERATOR" not in os.environ and mocap.is_dir():
-        os.environ["NIFTY_GENERATOR"] = "mocap-standin"
-    generator = os.environ.get("NIFTY_GENERATOR", "nifty")
+    generator = args.generator
+    if generator == "auto":
+        generator = "mocap-standin" if mocap.is_dir() else "nifty"
     result["generator"] = generator
 
     checks: list = []
@@ -123,6 +137,8 @@ def main(argv=None) -> None:
               "unregistered", checks)
         nifty_blender.register()
         check(hasattr(bpy.types.Scene, "nifty") and hasattr(bpy.types, "NIFTY_PT_main"), "registered again", checks)
+        if generator == "mocap-standin":
+            _standin().install()
 
         stage = "Add NIFTY Character"
         check(bpy.ops.nifty.add_character() == {"FINISHED"}, "add_character finished", checks)

@@ -113,7 +113,7 @@ def render_preview_picture(bpy, scene, data, png: Path, size) -> None:
     import numpy as np
     from gpu_extras.batch import batch_for_shader
 
-    from nifty_blender import preview
+    from nifty_blender import preview, preview_lines
     from render_demo import _quiet, write_png
 
     w, h = size
@@ -143,7 +143,7 @@ def render_preview_picture(bpy, scene, data, png: Path, size) -> None:
             with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
                 gpu.matrix.load_matrix(view)
                 gpu.matrix.load_projection_matrix(projection)
-                preview.draw_lines(preview.draw_items(data), gpu, batch_for_shader)
+                preview.draw_lines(preview_lines.draw_items(data), gpu, batch_for_shader)
             buf = fb.read_color(0, 0, w, h, 4, 0, "FLOAT")
     finally:
         offscreen.free()
@@ -163,8 +163,6 @@ def main(argv=None) -> int:
     p.add_argument("--height", type=int, default=270)
     args = p.parse_args(argv)
     t0 = time.perf_counter()
-    if os.environ.get("NIFTY_GENERATOR", "nifty") != "nifty":
-        print(f"note: NIFTY_GENERATOR={os.environ['NIFTY_GENERATOR']} (not the product's generator)", flush=True)
     try:
         import bpy
     except ImportError:

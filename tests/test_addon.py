@@ -3,9 +3,10 @@ Character + a library chair + Generate Sit; Rigify-, Mixamo-named and scaled/par
 rigs; Generate Lift onto a box), cancel and undo leaving the scene as it was, and bad
 inputs, each with its message and an unchanged scene.
 
-Generation here uses the TEST STAND-IN generator (NIFTY_GENERATOR=mocap-standin, set by
-test_addon_helpers): a real CMU clip moved so that it ends on the object. The real
-model is exercised by test_addon_model.py when trained weights are present."""
+Generation here uses the TEST STAND-IN generator (tests/addon_standin.py, installed on
+the registered add-on by test_addon_helpers.fresh_scene): a real CMU clip moved so that
+it ends on the object. The real model is exercised by test_addon_model.py when trained
+weights are present."""
 
 from __future__ import annotations
 
@@ -166,22 +167,24 @@ def test_scene_frame_rate_is_followed(fps):
     rig, chair, item = _setup_chair_scene()
     assert bpy.ops.nifty.generate_sit() == {"FINISHED"}
     first, last = (int(x) for x in rig.animation_data.action.frame_range)
-    from nifty_blender.operators import LAST_JOB
+    from nifty_blender import runtime
 
-    motion = LAST_JOB[0].result.motions[LAST_JOB[0].result.best]
+    last_job = runtime.state().last_job
+    motion = last_job.result.motions[last_job.result.best]
     assert last - first == int(math.floor(motion.duration * fps + 1e-6))
     _check_sit(rig, chair, item, "pelvis", FEET)
 
 
 @needs_mocap
 def test_cancel_midway_leaves_the_scene_unchanged():
-    from nifty_blender import bridge
+    import addon_standin
+    from nifty_blender.job import GenerationJob, gather_inputs
 
     fresh_scene()
     _setup_chair_scene()
     before = scene_dump()
-    inputs = bridge.gather_inputs(bpy.context, bpy.context.scene.nifty, "sit")
-    job = bridge.GenerationJob(inputs)
+    inputs = gather_inputs(bpy.context, bpy.context.scene.nifty, "sit")
+    job = GenerationJob(inputs, addon_standin.standin_steps)
     assert job.step() and job.step()
     assert 0 < job.fraction < 1
     job.cancel()
@@ -316,7 +319,8 @@ def test_linked_armature(tmp_path):
     s = bpy.context.scene.nifty
     s.character, s.target = linked, chair
     _expect_error(bpy.ops.nifty.generate_sit, "linked from a library")
-    from nifty_blender import bridge, retarget
+    from nifty_blender.character import character
+    from nifty_blender.core_access import RetargetError
 
-    with pytest.raises(retarget.RetargetError, match="library override"):
-        bridge.character(linked)
+    with pytest.raises(RetargetError, match="library override"):
+        character(linked)

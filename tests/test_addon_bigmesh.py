@@ -2,17 +2,17 @@
 
 What an animator expects of a dense target (a scan, a sculpt, a subdivided chair) is that
 Generate Sit simply works: the generator only samples surface points from it, which is
-cheap. So the add-on takes it as it is: the bridge reads the evaluated mesh in bulk
+cheap. So the add-on takes it as it is: scene_read reads the evaluated mesh in bulk
 (attribute arrays, triangles split with numpy: no Python loop over faces), the
 generation runs, and a bad one (here the same mesh in centimetres) is refused with the
 usual message before anything in the scene changes.
 
-The mesh triangles the bridge makes are checked against Blender's own loop triangles on
+The mesh triangles scene_read makes are checked against Blender's own loop triangles on
 small meshes (triangles, quads with a concave one, mixed, n-gons, a modifier).
 
-Generation uses the TEST STAND-IN generator (NIFTY_GENERATOR=mocap-standin, set by
-test_addon_helpers), as in test_addon.py; scripts/bench_addon.py times the real model.
-The big box comes from tests/addon_bigbox.py (shared with that script).
+Generation uses the TEST STAND-IN generator (tests/addon_standin.py, installed by
+test_addon_helpers.fresh_scene), as in test_addon.py; scripts/bench_addon.py times the
+real model. The big box comes from tests/addon_bigbox.py (shared with that script).
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ def _mesh_object(name, verts, faces):
 
 
 def test_mesh_triangles_match_blenders_loop_triangles():
-    from nifty_blender import bridge
+    from nifty_blender import scene_read
 
     fresh_scene()
     chair, _ = add_chair((0.3, 1.5, 0.0), 0.7)                       # all triangles
@@ -73,7 +73,7 @@ def test_mesh_triangles_match_blenders_loop_triangles():
     monkey.scale = (1.5, 1.5, 1.5)
     bpy.context.view_layer.update()
     for obj in (chair, quads, mixed, cylinder, monkey):
-        vertices, faces = bridge.mesh_world_arrays(obj)
+        vertices, faces = scene_read.mesh_world_arrays(obj)
         assert faces.dtype == np.int64 and vertices.dtype == np.float64
         np.testing.assert_array_equal(faces, _blender_triangles(obj), err_msg=obj.name)
     # world space: the monkey's evaluated vertices through its matrix
@@ -85,7 +85,7 @@ def test_mesh_triangles_match_blenders_loop_triangles():
 
 def test_two_million_face_target(capsys):
     from core.diffusion.standin_data import sample_mesh_points
-    from nifty_blender import bridge
+    from nifty_blender import job
 
     fresh_scene()
     bpy.ops.nifty.add_character()
@@ -111,7 +111,7 @@ def test_two_million_face_target(capsys):
     reset_peak_rss()
     rss0 = peak_rss_mb()
     t = time.perf_counter()
-    inputs = bridge.gather_inputs(bpy.context, s, "sit")
+    inputs = job.gather_inputs(bpy.context, s, "sit")
     gather_s = time.perf_counter() - t
     gather_mb = peak_rss_mb() - rss0
     assert inputs.faces.shape == (2 * 6 * PER_SIDE ** 2, 3) and len(inputs.vertices) == 6 * (PER_SIDE + 1) ** 2

@@ -3,8 +3,8 @@ auto-mapped (a clear message), the editor maps it row by row, validation names t
 missing and duplicated joints, the map is saved as a JSON preset (to a tmp folder),
 shows up in the Bone Map list, is found by detection, and Generate Sit keys the rig.
 
-Generation uses the TEST STAND-IN generator (NIFTY_GENERATOR=mocap-standin, set by
-test_addon_helpers), as in test_addon.py."""
+Generation uses the TEST STAND-IN generator (tests/addon_standin.py, installed by
+test_addon_helpers.fresh_scene), as in test_addon.py."""
 
 from __future__ import annotations
 
@@ -33,7 +33,8 @@ def preset_dir(tmp_path, monkeypatch):
 
 
 def test_check_bone_rows_names_missing_duplicated_and_unknown():
-    from nifty_blender.retarget import JOINT_NAMES, check_bone_rows
+    from nifty_blender.bone_mapping import check_bone_rows
+    from nifty_blender.joints import JOINT_NAMES
 
     names = list(ODD.values())
     check = check_bone_rows(dict(ODD), names)
@@ -78,7 +79,9 @@ def _rows():
 def test_editor_maps_an_odd_rig_saves_a_preset_and_generate_keys_it(preset_dir):
     from test_addon import _check_sit
 
-    from nifty_blender import properties, retarget
+    from nifty_blender import bone_mapping, properties
+    from nifty_blender.character import available_bone_maps
+    from nifty_blender.joints import JOINT_INDEX, JOINT_NAMES
 
     rig, chair, item = _odd_scene()
     wm = bpy.context.window_manager.nifty
@@ -92,7 +95,7 @@ def test_editor_maps_an_odd_rig_saves_a_preset_and_generate_keys_it(preset_dir):
 
     # Start from empty rows: validation and saving name what is missing.
     assert bpy.ops.nifty.bone_map_fill(source="EMPTY") == {"FINISHED"}
-    assert [r.joint for r in wm.bone_rows] == list(retarget.JOINT_NAMES) and not any(_rows().values())
+    assert [r.joint for r in wm.bone_rows] == list(JOINT_NAMES) and not any(_rows().values())
     assert wm.bone_rows_armature == "Odd" and wm.bone_map_name == "Odd"
     with pytest.raises(RuntimeError, match="missing required joints: pelvis, left_hip"):
         bpy.ops.nifty.bone_map_validate()
@@ -103,10 +106,10 @@ def test_editor_maps_an_odd_rig_saves_a_preset_and_generate_keys_it(preset_dir):
     # The user picks each joint's bone (prop_search in the panel); one by mistake twice.
     for r in wm.bone_rows:
         r.bone = ODD[r.joint]
-    wm.bone_rows[retarget.JOINT_INDEX["left_knee"]].bone = ODD["right_knee"]
+    wm.bone_rows[JOINT_INDEX["left_knee"]].bone = ODD["right_knee"]
     with pytest.raises(RuntimeError, match=f"bone '{ODD['right_knee']}' is used for 2 joints: left_knee, right_knee"):
         bpy.ops.nifty.bone_map_validate()
-    wm.bone_rows[retarget.JOINT_INDEX["left_knee"]].bone = ODD["left_knee"]
+    wm.bone_rows[JOINT_INDEX["left_knee"]].bone = ODD["left_knee"]
     assert bpy.ops.nifty.bone_map_validate() == {"FINISHED"}
     with pytest.raises(RuntimeError, match="'Mixamo' is a built-in bone map"):
         bpy.ops.nifty.bone_map_save_edited(name="Mixamo")
@@ -119,7 +122,8 @@ def test_editor_maps_an_odd_rig_saves_a_preset_and_generate_keys_it(preset_dir):
 
     # The preset is listed under Bone Map, found by Auto, and Generate Sit keys the rig.
     assert "Odd Rig" in [i[0] for i in properties._bone_map_items(None, bpy.context)]
-    assert retarget.detect_bone_map([b.name for b in rig.data.bones]).name == "Odd Rig"
+    assert bone_mapping.detect_bone_map([b.name for b in rig.data.bones],
+                                        available_bone_maps(bpy.context)).name == "Odd Rig"
     assert bpy.context.scene.nifty.bone_map == "AUTO"
     assert bpy.ops.nifty.generate_sit() == {"FINISHED"}
     feet = [ODD[f] for f in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
@@ -132,7 +136,8 @@ def test_editor_maps_an_odd_rig_saves_a_preset_and_generate_keys_it(preset_dir):
 def test_fill_from_a_builtin_map_and_edit_a_preset(preset_dir):
     from core.skeleton import Skeleton
 
-    from nifty_blender import retarget
+    from nifty_blender.character import available_bone_maps
+    from nifty_blender.joints import JOINT_INDEX, JOINT_NAMES
 
     fresh_scene()
     names = dict(MIXAMO_NAMES)
@@ -146,16 +151,16 @@ def test_fill_from_a_builtin_map_and_edit_a_preset(preset_dir):
     assert bpy.ops.nifty.bone_map_fill(source="AUTO") == {"FINISHED"}
     assert _rows() == rows
     # Unmapping an optional joint is allowed; a required one is not.
-    wm.bone_rows[retarget.JOINT_INDEX["left_wrist"]].bone = ""
+    wm.bone_rows[JOINT_INDEX["left_wrist"]].bone = ""
     assert bpy.ops.nifty.bone_map_save_edited(name="Mixamo Lite") == {"FINISHED"}
-    loaded = retarget.load_bone_maps()["Mixamo Lite"]
+    loaded = available_bone_maps(bpy.context)["Mixamo Lite"]
     assert "left_wrist" not in loaded.bones and loaded.bones["left_knee"] == "mixamorig:LeftLeg"
     # Filling from the saved preset names the preset, so saving edits it in place.
     wm.bone_map_name = "something else"
     assert bpy.ops.nifty.bone_map_fill(source="Mixamo Lite") == {"FINISHED"}
     assert wm.bone_map_name == "Mixamo Lite" and _rows()["left_wrist"] == ""
     # Rows for another armature are not saved for this one.
-    other = build_rig("Other", {j: j for j in retarget.JOINT_NAMES},
+    other = build_rig("Other", {j: j for j in JOINT_NAMES},
                       rest_joints_for(Skeleton.template().offsets))
     bpy.context.scene.nifty.character = other
     with pytest.raises(RuntimeError, match="no rows for 'Other': fill it first"):

@@ -1,6 +1,8 @@
 """Shared helpers of the add-on tests (bpy 4.5 wheel): a registered add-on, a fresh empty
-scene per test, a dump of the scene to compare before/after, and rigs built to order
-(Rigify-, Mixamo-, SMPL-named, T- or A-pose, facing +Y or -Y, Y-up bones, scaled)."""
+scene per test (its new jobs using the TEST STAND-IN generator, tests/addon_standin.py,
+unless a test asks for the product's), a dump of the scene to compare before/after, and
+rigs built to order (Rigify-, Mixamo-, SMPL-named, T- or A-pose, facing +Y or -Y, Y-up
+bones, scaled)."""
 
 from __future__ import annotations
 
@@ -19,8 +21,10 @@ if str(REPO) not in sys.path:
 bpy = pytest.importorskip("bpy")
 
 # Keying tests use the TEST STAND-IN generator (a captured CMU sit clip moved so it ends
-# on the chair): it needs no trained weights and is deterministic and fast.
-os.environ.setdefault("NIFTY_GENERATOR", "mocap-standin")
+# on the chair): it needs no trained weights and is deterministic and fast. fresh_scene()
+# installs it on the registered add-on (the job runner's generator hook); a test that
+# wants the real model sets USE_STANDIN[0] = False (see test_addon_model.py).
+USE_STANDIN = [True]
 
 _REGISTERED = [False]
 _EXIT_STATUS = [None]
@@ -57,17 +61,31 @@ def bpy_exit_guard(request):
 
 def ensure_registered():
     import nifty_blender
+    from nifty_blender import runtime
 
-    if not _REGISTERED[0]:
+    if not _REGISTERED[0] or runtime.state() is None:
         nifty_blender.register()
         _REGISTERED[0] = True
     return nifty_blender
 
 
+def use_generator(standin: bool) -> None:
+    """New jobs of the registered add-on use the stand-in (True) or the product's model."""
+    import addon_standin
+    from nifty_blender import runtime
+
+    if standin:
+        addon_standin.install()
+    else:
+        runtime.state().generator = None
+
+
 def fresh_scene(fps: int = 30):
-    """An empty factory scene (its frame rate set to ``fps``; factory default is 24)."""
+    """An empty factory scene (its frame rate set to ``fps``; factory default is 24);
+    new jobs use the stand-in generator unless USE_STANDIN[0] is False."""
     bpy.ops.wm.read_factory_settings(use_empty=True)
     ensure_registered()
+    use_generator(USE_STANDIN[0])
     scene = bpy.context.scene
     scene.render.fps = fps
     scene.render.fps_base = 1.0
@@ -155,7 +173,7 @@ def _rot_axis(axis, a):
 
 def rest_joints_for(skeleton_offsets, *, a_pose_deg=0.0, facing="+y", y_up=False, units=1.0):
     """(22, 3) armature-space rest joints of our skeleton, in a chosen convention."""
-    from nifty_blender.retarget import PARENTS
+    from nifty_blender.joints import PARENTS
 
     off = np.array(skeleton_offsets, dtype=float).copy()
     pos = np.zeros((22, 3))
@@ -181,7 +199,7 @@ def build_rig(name, names: dict, rest: np.ndarray, *, roll_seed=0, extra_root: s
     """An armature whose bones are named by ``names`` (our joint -> bone), heads at
     ``rest`` (armature space), tails toward the primary child, random rolls, parented
     like our skeleton (optionally under an extra unmapped root bone)."""
-    from nifty_blender.retarget import JOINT_NAMES, PARENTS, PRIMARY_CHILD
+    from nifty_blender.joints import JOINT_NAMES, PARENTS, PRIMARY_CHILD
 
     data = bpy.data.armatures.new(name)
     obj = bpy.data.objects.new(name, data)
@@ -224,9 +242,9 @@ def build_rig(name, names: dict, rest: np.ndarray, *, roll_seed=0, extra_root: s
 
 
 def add_chair(location=(0.0, 1.5, 0.0), yaw=0.0, kind="chair"):
-    from nifty_blender import bridge
+    from nifty_blender.scene_make import add_library_object
 
-    obj, item = bridge.add_library_object(bpy.context, kind, 0, location, yaw)
+    obj, item = add_library_object(bpy.context, kind, 0, location, yaw)
     return obj, item
 
 

@@ -5,10 +5,10 @@ length, feet on the floor at the start, the motion ending near the object."""
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 import pytest
+import test_addon_helpers
 from test_addon_helpers import REPO, add_chair, bpy, bpy_exit_guard, fresh_scene, world_heads  # noqa: F401
 
 FEET = ("left_ankle", "right_ankle", "left_foot", "right_foot")
@@ -18,8 +18,11 @@ pytestmark = pytest.mark.skipif(
 
 
 @pytest.fixture
-def real_generator(monkeypatch):
-    monkeypatch.setenv("NIFTY_GENERATOR", "nifty")
+def real_generator():
+    """fresh_scene() leaves the add-on's generator at the product's (no stand-in)."""
+    test_addon_helpers.USE_STANDIN[0] = False
+    yield
+    test_addon_helpers.USE_STANDIN[0] = True
 
 
 @pytest.mark.parametrize("action,kind", [("sit", "chair"), ("lift", "box")])
@@ -32,6 +35,9 @@ def test_real_generator_keys_the_character(real_generator, action, kind):
     s.target, s.character, s.object_front, s.candidates = obj, rig, "POS_Y", 4
     op = bpy.ops.nifty.generate_sit if action == "sit" else bpy.ops.nifty.generate_lift
     assert op() == {"FINISHED"}
+    from nifty_blender import runtime
+
+    assert runtime.state().last_job.generator == "nifty"  # the product's generator, not the stand-in
     a = rig.animation_data.action
     assert a.name == f"NIFTY {action.capitalize()} {obj.name}"
     first, last = (int(x) for x in a.frame_range)

@@ -1,5 +1,5 @@
 """The viewport preview (bpy 4.5 wheel, headless): the pure geometry of ghosts, paths and
-the front arrow; the draw handler registered (drawing skipped: no GPU in background
+the front arrow (nifty_blender.preview_lines); the draw handler registered (drawing skipped: no GPU in background
 mode); candidates listed, picked and applied; Clear Preview; the debounced live
 regeneration (driven through preview.tick with an explicit clock), which keys nothing;
 clean-up on file load and unregister.
@@ -7,8 +7,8 @@ clean-up on file load and unregister.
 Also the keying clean-up "Clean Up Feet" (nifty_blender.foot_cleanup): planted toes
 stop sliding on a motion with artificial sliding, and the last frame never changes.
 
-Generation uses the TEST STAND-IN generator (NIFTY_GENERATOR=mocap-standin, set by
-test_addon_helpers), as in test_addon.py."""
+Generation uses the TEST STAND-IN generator (tests/addon_standin.py, installed by
+test_addon_helpers.fresh_scene), as in test_addon.py."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ needs_mocap = pytest.mark.skipif(not SHARED_CMU.is_dir(), reason="../shared/moca
 
 
 def test_ghost_frames_every_30_plus_the_last():
-    from nifty_blender.preview import ghost_frames
+    from nifty_blender.preview_lines import ghost_frames
 
     assert ghost_frames(151).tolist() == [0, 30, 60, 90, 120, 150]
     assert ghost_frames(140).tolist() == [0, 30, 60, 90, 120, 139]
@@ -36,8 +36,8 @@ def test_ghost_frames_every_30_plus_the_last():
 
 
 def test_bone_segments_pair_each_joint_with_its_parent():
-    from nifty_blender.preview import bone_segments
-    from nifty_blender.retarget import PARENTS
+    from nifty_blender.joints import PARENTS
+    from nifty_blender.preview_lines import bone_segments
 
     rng = np.random.default_rng(0)
     poses = rng.normal(size=(3, 22, 3))
@@ -50,7 +50,7 @@ def test_bone_segments_pair_each_joint_with_its_parent():
 
 
 def test_polyline_root_path_and_arrow():
-    from nifty_blender.preview import PATH_LIFT_M, arrow_segments, polyline_segments, root_path
+    from nifty_blender.preview_lines import PATH_LIFT_M, arrow_segments, polyline_segments, root_path
 
     pts = np.arange(15, dtype=float).reshape(5, 3)
     seg = polyline_segments(pts)
@@ -73,8 +73,8 @@ def test_polyline_root_path_and_arrow():
 
 
 def _fake_data(candidates=3, frames=61, chosen=1, arrow=True):
-    from nifty_blender.preview import PreviewData
-    from nifty_blender.retarget import PARENTS
+    from nifty_blender.joints import PARENTS
+    from nifty_blender.preview_lines import PreviewData
 
     rng = np.random.default_rng(1)
     joints = rng.normal(size=(candidates, frames, 22, 3)).astype(np.float32)
@@ -83,7 +83,7 @@ def _fake_data(candidates=3, frames=61, chosen=1, arrow=True):
 
 
 def test_draw_items_highlight_the_chosen_candidate_last():
-    from nifty_blender import preview
+    from nifty_blender import preview_lines as preview
 
     data = _fake_data()
     items = preview.draw_items(data)
@@ -105,13 +105,13 @@ def test_draw_items_highlight_the_chosen_candidate_last():
 
 def test_handler_registered_headless_and_cleared_on_unregister_and_load():
     import nifty_blender
-    from nifty_blender import preview
+    from nifty_blender import preview, runtime
 
     fresh_scene()
     assert preview.is_registered() and preview._on_load_pre in bpy.app.handlers.load_pre
     preview.set_data(_fake_data())
     preview.draw_callback()  # background mode: returns without touching the GPU
-    assert preview.STORE.items is None
+    assert runtime.state().preview_items is None
     bpy.ops.wm.read_factory_settings(use_empty=True)  # load_pre drops the preview
     assert preview.get() is None
     preview.set_data(_fake_data())
@@ -120,6 +120,7 @@ def test_handler_registered_headless_and_cleared_on_unregister_and_load():
     try:
         assert preview.get() is None and not preview.is_registered() and not preview.is_scheduled()
         assert preview._on_load_pre not in bpy.app.handlers.load_pre
+        assert runtime.state() is None  # the runtime state goes with the registration
     finally:
         nifty_blender.register()
     assert preview.is_registered()
@@ -127,7 +128,7 @@ def test_handler_registered_headless_and_cleared_on_unregister_and_load():
 
 def test_draw_lines_calls_the_polyline_shader():
     """The GPU part with a recording stand-in for ``gpu`` (headless has no GPU)."""
-    from nifty_blender import preview
+    from nifty_blender import preview, preview_lines
 
     calls = []
 
@@ -145,7 +146,7 @@ def test_draw_lines_calls_the_polyline_shader():
 
     gpu = Rec("gpu")
     gpu.shader, gpu.state = Rec("shader"), Rec("state")
-    items = preview.draw_items(_fake_data())
+    items = preview_lines.draw_items(_fake_data())
     preview.draw_lines(items, gpu, lambda shader, kind, content: calls.append(("batch", (kind, content))) or Rec("b"))
     names = [c[0] for c in calls]
     assert calls[0] == ("shader.from_builtin", ("POLYLINE_UNIFORM_COLOR",))
@@ -212,7 +213,7 @@ def test_preview_operator_keys_nothing():
 
 @needs_mocap
 def test_changes_regenerate_the_preview_after_a_pause_and_key_nothing():
-    from nifty_blender import preview
+    from nifty_blender import preview, runtime
 
     fresh_scene()
     rig, _, s = _setup(candidates=3)
@@ -224,17 +225,18 @@ def test_changes_regenerate_the_preview_after_a_pause_and_key_nothing():
 
     s.candidates = 2
     assert preview.is_scheduled() and bpy.app.timers.is_registered(preview._timer)
-    due = preview.DEBOUNCE.due
+    debounce = runtime.state().debounce
+    due = debounce.due
     # Before the pause is over nothing happens; the tick asks to be called back later.
     wait = preview.tick(bpy.context, now=due - 0.5)
     assert wait == pytest.approx(0.5) and preview.get() is old
     # A further change restarts the pause.
-    preview.DEBOUNCE.clock = lambda: due + 0.3
+    debounce.clock = lambda: due + 0.3
     s.seed = 4
-    assert preview.DEBOUNCE.due == pytest.approx(due + 0.3 + preview.REGEN_DELAY_S)
+    assert debounce.due == pytest.approx(due + 0.3 + runtime.REGEN_DELAY_S)
     assert preview.tick(bpy.context, now=due + 0.5) > 0 and preview.get() is old
     # After it, the regeneration runs (in ticks) with the new settings and the same target.
-    now = preview.DEBOUNCE.due + 0.01
+    now = debounce.due + 0.01
     while preview.tick(bpy.context, now=now, budget_s=10.0) is not None:
         pass
     new = preview.get()
@@ -262,7 +264,7 @@ def test_auto_preview_off_or_bad_settings():
     bpy.data.objects.remove(chair)
     old = preview.get()
     assert preview.regenerate_now(bpy.context) is old
-    assert "generate again" in preview.STORE.message
+    assert "generate again" in preview.message()
 
 
 def test_panels_draw_without_errors():
@@ -413,16 +415,16 @@ def _toe_slide_cm(rig, first, last):
 
 @needs_mocap
 def test_generate_sit_with_and_without_clean_up_feet_ends_in_the_same_pose():
-    from nifty_blender import bridge
-    from nifty_blender.operators import LAST_JOB
+    from nifty_blender import runtime
+    from nifty_blender.job import gather_inputs
 
     fresh_scene()
     rig, _, s = _setup(candidates=1)
     s.clean_up_feet = False
-    assert bridge.gather_inputs(bpy.context, s, "sit").clean_up_feet is False
+    assert gather_inputs(bpy.context, s, "sit").clean_up_feet is False
     s.clean_up_feet = True
     assert bpy.ops.nifty.generate_sit() == {"FINISHED"}
-    job = LAST_JOB[0]
+    job = runtime.state().last_job
     assert job.inputs.clean_up_feet is True
     cleaned = rig.animation_data.action
     first, last = (int(x) for x in cleaned.frame_range)

@@ -4,8 +4,8 @@ saved file. The motion is keyed on the FK controls (root motion on ``torso``, th
 IK/FK switches keyed to FK); the deforming DEF- bones, which follow the controls through
 Rigify's constraints, are read from the evaluated depsgraph.
 
-Generation uses the TEST STAND-IN generator (NIFTY_GENERATOR=mocap-standin, set by
-test_addon_helpers), as test_addon.py does."""
+Generation uses the TEST STAND-IN generator (tests/addon_standin.py, installed by
+test_addon_helpers.fresh_scene), as test_addon.py does."""
 
 from __future__ import annotations
 
@@ -15,7 +15,9 @@ import numpy as np
 import pytest
 from test_addon_helpers import REPO, add_chair, bpy, bpy_exit_guard, fresh_scene  # noqa: F401
 
-from nifty_blender import retarget
+from nifty_blender import bone_mapping, keying, rig_constraints, rig_math
+from nifty_blender.core_access import RetargetError
+from nifty_blender.joints import JOINT_INDEX
 
 SHARED_CMU = REPO.parent / "shared" / "mocap" / "cmu"
 needs_mocap = pytest.mark.skipif(not SHARED_CMU.is_dir(), reason="../shared/mocap/cmu is not present")
@@ -109,16 +111,16 @@ def _rig_snapshot(rig, skip_props=()):
 
 def test_bone_maps_tell_the_generated_rig_from_the_metarig(rigify_blend):
     _open(rigify_blend)
-    from nifty_blender import bridge
+    from nifty_blender.character import character, resolve_bone_map
 
     rig, metarig = bpy.data.objects["rig"], bpy.data.objects["metarig"]
-    assert bridge.resolve_bone_map(rig).name == "Rigify"
-    assert bridge.resolve_bone_map(metarig).name == "Rigify Metarig"
+    assert resolve_bone_map(rig).name == "Rigify"
+    assert resolve_bone_map(metarig).name == "Rigify Metarig"
     names = [b.name for b in rig.data.bones]
     assert any(n.startswith("ORG-") for n in names) and any(n.startswith("MCH-") for n in names)
-    maps = retarget.load_bone_maps()
+    maps = bone_mapping.load_bone_maps()
     assert maps["Rigify Metarig"].missing(names) and maps["Rigify"].missing([b.name for b in metarig.data.bones])
-    char = bridge.character(rig)
+    char = character(rig)
     assert char.rig.bones[char.rig.root_bone_index()] == "torso"
     assert set(char.rig.properties) == set(FK_SWITCHES)
     assert all(p == {"IK_FK": 1.0} for p in char.rig.properties.values())
@@ -134,32 +136,33 @@ def test_fk_controls_put_the_def_bones_on_the_motion(rigify_blend):
     kinematics of the rig's own skeleton puts the joints (the controls' MCH parents that
     follow other controls through constraints are compensated), and the bones that turn
     rigidly with a joint have that joint's orientation."""
+    import addon_standin
     import torch
     from core.skeleton import forward_kinematics
-    from nifty_blender import bridge
+    from nifty_blender.character import character
 
     rig = _open(rigify_blend)
-    char = bridge.character(rig)
-    motion = bridge._load_clip("sit/13_01.bvh").slice(0, 90)
+    char = character(rig)
+    motion = addon_standin.load_clip("sit/13_01.bvh").slice(0, 90)
     _, world_rot = motion.forward_kinematics()
-    alignment = retarget.align_rest(char.rig.joint_rest, np.asarray(motion.skeleton.offsets))
+    alignment = rig_math.align_rest(char.rig.joint_rest, np.asarray(motion.skeleton.offsets))
     pelvis = motion.root_translation + np.array([0.4, -0.2, 0.0])
-    bases, location = retarget.pose_bases(char.rig, alignment, world_rot, pelvis)
-    retarget.key_action(rig, char.rig, bases, location, 1, "FK check", False, char.bone_map.properties)
-    offsets = retarget.rig_offsets(alignment, np.asarray(motion.skeleton.offsets), char.bone_lengths, 1.0)
+    bases, location = rig_math.pose_bases(char.rig, alignment, world_rot, pelvis)
+    keying.key_action(rig, char.rig, bases, location, 1, "FK check", False, char.bone_map.properties)
+    offsets = rig_math.rig_offsets(alignment, np.asarray(motion.skeleton.offsets), char.bone_lengths, 1.0)
     expected, _ = forward_kinematics(torch.from_numpy(motion.rotation_matrices()), torch.from_numpy(pelvis), offsets)
     expected = expected.numpy()
     body = alignment.body_frame
     for f in (0, 45, 89):
         m = _evaluated(rig, 1 + f)
-        err = {j: float(np.linalg.norm(m[b][:3, 3] - expected[f, retarget.JOINT_INDEX[j]]))
+        err = {j: float(np.linalg.norm(m[b][:3, 3] - expected[f, JOINT_INDEX[j]]))
                for j, b in DEF_BONES.items()}
         worst = max(err, key=err.get)
         assert err[worst] < 2e-3, f"frame {f}: {DEF_BONES[worst]} is {err[worst] * 1000:.1f} mm off"
         for j, b in DEF_BONES.items():
             if b not in RIGID_DEF:
                 continue
-            k = retarget.JOINT_INDEX[j]
+            k = JOINT_INDEX[j]
             rest = np.array(rig.data.bones[b].matrix_local)[:3, :3]
             want = world_rot[f, k] @ (body @ alignment.rest_align[k]).T @ rest
             got = m[b][:3, :3] / np.linalg.norm(m[b][:3, :3], axis=0)
@@ -201,7 +204,7 @@ def test_generate_sit_onto_generated_rigify_rig(rigify_blend):
     # location on torso only, the IK/FK switches keyed (once) to FK.
     curves = _curves(action, rig.animation_data.action_slot)
     bones = {path.split('"')[1] for path, _ in curves}
-    fk_controls = set(retarget.load_bone_maps()["Rigify"].bones.values())
+    fk_controls = set(bone_mapping.load_bone_maps()["Rigify"].bones.values())
     assert bones == fk_controls | {"torso"} | set(FK_SWITCHES)
     assert not any(b.startswith(("ORG-", "DEF-", "MCH-")) or "_ik" in b for b in bones)
     located = {path.split('"')[1] for path, _ in curves if path.endswith(".location")}
@@ -239,22 +242,22 @@ def test_constraint_blend_matches_blender():
         a.append(np.array(ma))
         b.append(np.array(mb))
         ours.append(np.array(ma.lerp(mb, 0.3)))
-    got = retarget._interpolate(np.array(a), np.array(b), 0.3)
+    got = rig_constraints.interpolate(np.array(a), np.array(b), 0.3)
     assert np.allclose(got, np.array(ours), atol=1e-5)
 
 
 def test_rigify_map_round_trips_and_checks_its_properties():
-    m = retarget.load_bone_maps()["Rigify"]
+    m = bone_mapping.load_bone_maps()["Rigify"]
     assert m.root_bone == "torso" and m.positions["pelvis"] == "DEF-spine"
     assert m.properties == {b: {"IK_FK": 1.0} for b in FK_SWITCHES}
-    again = retarget.BoneMap.from_dict(m.to_dict())
+    again = bone_mapping.BoneMap.from_dict(m.to_dict())
     assert (again.bones, again.root_bone, again.properties, again.positions) == \
         (m.bones, m.root_bone, m.properties, m.positions)
     # Maps without the new fields write what they wrote before.
-    assert set(retarget.load_bone_maps()["Mixamo"].to_dict()) == {"name", "description", "prefixes", "root",
+    assert set(bone_mapping.load_bone_maps()["Mixamo"].to_dict()) == {"name", "description", "prefixes", "root",
                                                                   "bones", "positions"}
-    with pytest.raises(retarget.RetargetError, match="properties"):
-        retarget.BoneMap.from_dict({"bones": {"pelvis": "Hips"}, "properties": {"Hips": {"IK_FK": "FK"}}})
+    with pytest.raises(RetargetError, match="properties"):
+        bone_mapping.BoneMap.from_dict({"bones": {"pelvis": "Hips"}, "properties": {"Hips": {"IK_FK": "FK"}}})
 
 
 def test_editor_keeps_the_root_control_rest_bones_and_switches_of_its_source_map(rigify_blend, tmp_path,
@@ -274,6 +277,6 @@ def test_editor_keeps_the_root_control_rest_bones_and_switches_of_its_source_map
     assert saved["root_bone"] == "torso"
     assert saved["positions"]["pelvis"] == "DEF-spine"
     assert set(saved["properties"]) == set(FK_SWITCHES)
-    preset = retarget.BoneMap.from_dict(saved)
-    assert preset.resolve([b.name for b in rig.data.bones]) == retarget.load_bone_maps()["Rigify"].resolve(
+    preset = bone_mapping.BoneMap.from_dict(saved)
+    assert preset.resolve([b.name for b in rig.data.bones]) == bone_mapping.load_bone_maps()["Rigify"].resolve(
         [b.name for b in rig.data.bones])

@@ -1,5 +1,9 @@
 """Headless batch runs: ``python -m nifty_blender.batch`` on a saved scene keys an Action
-per target, saves the .blend and BVH files; errors give a message and a non-zero exit."""
+per target, saves the .blend and BVH files; errors give a message and a non-zero exit.
+
+Runs that generate use the TEST STAND-IN generator (tests/addon_standin.py), passed to
+``nifty_blender.batch.main(argv, generator=...)`` by a small launcher in a subprocess
+(the product has no switch for it)."""
 
 from __future__ import annotations
 
@@ -7,6 +11,7 @@ import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from test_addon_helpers import REPO, add_chair, bpy, bpy_exit_guard, fresh_scene  # noqa: F401
@@ -15,9 +20,22 @@ SHARED_CMU = REPO.parent / "shared" / "mocap" / "cmu"
 pytestmark = pytest.mark.skipif(not SHARED_CMU.is_dir(), reason="../shared/mocap/cmu is not present")
 
 
-def _batch(*args, timeout=240):
-    env = dict(os.environ, NIFTY_GENERATOR="mocap-standin", PYTHONPATH=str(REPO))
-    return subprocess.run([sys.executable, "-m", "nifty_blender.batch", *args], cwd=REPO, env=env,
+TESTS = Path(__file__).resolve().parent
+# ``python -m nifty_blender.batch ARGS`` with the stand-in generator injected.
+_STANDIN_LAUNCHER = (
+    "import os, sys\n"
+    f"sys.path.insert(0, {str(TESTS)!r})\n"
+    "import addon_standin\n"
+    "from nifty_blender import batch\n"
+    "code = batch.main(['batch', *sys.argv[1:]], generator=addon_standin.standin_steps)\n"
+    "sys.stdout.flush(); sys.stderr.flush(); os._exit(code)\n"
+)
+
+
+def _batch(*args, timeout=240, standin=True):
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    command = ["-c", _STANDIN_LAUNCHER] if standin else ["-m", "nifty_blender.batch"]
+    return subprocess.run([sys.executable, *command, *args], cwd=REPO, env=env,
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -45,40 +63,55 @@ def test_batch_keys_every_target_and_saves(scene_file, tmp_path):
 
     parsed = read_bvh(tmp_path / "out_Chair.bvh")
     assert len(parsed.joints) >= 22 and parsed.values.shape[0] > 30
+    # core's one BVH writer: metres (the pelvis about 1 m up, not 100), End Sites on the leaves
+    assert sum(j.is_end_site for j in parsed.joints) == 5
+    assert 0.5 < parsed.values[0, 1] < 1.5
     bpy.ops.wm.open_mainfile(filepath=str(out))
     assert {"NIFTY Sit Chair", "NIFTY Sit Stool Low Round"} <= set(bpy.data.actions.keys())
 
 
 def test_batch_errors_exit_non_zero_with_a_message(scene_file):
-    r = _batch("--blend", str(scene_file), "--target", "Sofa", "--action", "sit")
+    # The product's own entry point: these fail before any generation.
+    r = _batch("--blend", str(scene_file), "--target", "Sofa", "--action", "sit", standin=False)
     assert r.returncode == 1 and "no object named 'Sofa'" in r.stderr
-    r = _batch("--blend", str(scene_file), "--target", "NIFTY Character", "--action", "sit")
+    r = _batch("--blend", str(scene_file), "--target", "NIFTY Character", "--action", "sit", standin=False)
     assert r.returncode == 1 and "not a mesh" in r.stderr
-    r = _batch("--blend", str(scene_file) + ".missing", "--target", "Chair")
+    r = _batch("--blend", str(scene_file) + ".missing", "--target", "Chair", standin=False)
     assert r.returncode == 1 and "no such .blend" in r.stderr
-    r = _batch("--target", "Chair", "--action", "dance")
+    r = _batch("--target", "Chair", "--action", "dance", standin=False)
     assert r.returncode == 2 and "invalid choice" in r.stderr
 
 
 def test_batch_help():
-    r = _batch("--help", timeout=60)
+    r = _batch("--help", timeout=60, standin=False)
     assert r.returncode == 0 and "--target" in r.stdout and "--bvh" in r.stdout
 
 
 def test_batch_script_run_the_way_blender_p_runs_it(scene_file, tmp_path):
     """``blender -b scene.blend -P <extension>/batch.py -- ...``: Blender opens the file,
-    then executes batch.py as ``__main__`` (no package) with its own arguments before
-    ``--``. The same with the bpy module: open the file, set that argv, run the path."""
+    then executes batch.py as a plain file (no package) with its own arguments before
+    ``--``. The same with the bpy module: open the file, set that argv, run the path (as
+    a module of its own, not ``__main__``, so that its ``main`` can be given the stand-in
+    generator; ``__main__`` only adds ``os._exit(main())``)."""
     out = tmp_path / "p_result.blend"
     script = REPO / "nifty_blender" / "batch.py"
     code = (
-        "import runpy, sys, bpy\n"
+        "import os, runpy, sys, bpy\n"
         f"bpy.ops.wm.open_mainfile(filepath={str(scene_file)!r})\n"
         f"sys.argv = ['blender', '-b', {str(scene_file)!r}, '-P', {str(script)!r}, '--', '--target', 'Chair',"
         f" '--armature', 'NIFTY Character', '--samples', '2', '--front', 'POS_Y', '--out', {str(out)!r}]\n"
-        f"runpy.run_path({str(script)!r}, run_name='__main__')\n"
+        f"batch = runpy.run_path({str(script)!r}, run_name='nifty_batch_script')\n"
+        "assert 'nifty_blender' not in sys.modules  # not imported yet: batch.py must find it\n"
+        f"sys.path.insert(0, {str(TESTS)!r})\n"
+        "def standin(inputs):  # imports core only once batch.py has put the add-on's folder on the path\n"
+        "    import addon_standin\n"
+        "    return addon_standin.standin_steps(inputs)\n"
+        "standin.generator_name = 'mocap-standin'\n"
+        "code = batch['main'](generator=standin)\n"
+        f"assert sys.modules['nifty_blender'].__file__ == {str(REPO / 'nifty_blender' / '__init__.py')!r}\n"
+        "sys.stdout.flush(); os._exit(code)\n"
     )
-    env = dict(os.environ, NIFTY_GENERATOR="mocap-standin")
+    env = dict(os.environ)
     env.pop("PYTHONPATH", None)  # the script must find its add-on from its own folder
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
                        timeout=240)

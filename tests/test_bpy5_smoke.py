@@ -23,9 +23,8 @@ SCRIPT = REPO / "scripts" / "bpy5_smoke.py"
                            "so does ./nifty.sh smoke-bpy5)")
 def test_addon_on_bpy_5_0():
     env = dict(os.environ)
-    # The script picks the generator itself (the CMU stand-in where ../shared/mocap/cmu
-    # is, else the real model); the add-on tests' own setting must not leak into it.
-    env.pop("NIFTY_GENERATOR", None)
+    # The script picks the generator itself (the CMU stand-in, tests/addon_standin.py,
+    # where ../shared/mocap/cmu is, else the real model).
     env.setdefault("OMP_NUM_THREADS", "1")
     out = subprocess.run([str(BPY5_PYTHON), str(SCRIPT)], cwd=REPO, env=env, capture_output=True,
                          text=True, timeout=600)

@@ -1,0 +1,82 @@
+"""Applying a generated motion to a character: resampled to the scene's frame rate,
+scaled to the character, its feet kept at the motion's heights (and, with Clean Up
+Feet, planted feet held still), retargeted onto the rig and keyed as a new Action."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import foot_cleanup
+from .character import Character, character
+from .core_access import core
+from .keying import key_action
+from .rig_math import align_rest, pose_bases, rig_offsets, world_rotation_and_scale
+from .scene_read import scene_fps
+
+
+def rig_joint_positions(char: Character, motion) -> np.ndarray:
+    """(F, 22, 3) joint positions of ``motion`` posed on the character's own skeleton
+    (its rest offsets, so its feet, not the motion skeleton's), with the motion's root
+    translation (world, metres)."""
+    import torch
+
+    sk = core("skeleton")
+    _, scale = world_rotation_and_scale(char.rig.world)
+    offsets = rig_offsets(char.alignment, np.asarray(motion.skeleton.offsets), char.bone_lengths,
+                                   float(scale.mean()))
+    rig_pos, _ = sk.forward_kinematics(torch.from_numpy(motion.rotation_matrices()),
+                                       torch.from_numpy(motion.root_translation), offsets)
+    return rig_pos.numpy()
+
+
+def feet_height_correction(char: Character, motion, positions: np.ndarray,
+                           rig_pos: np.ndarray | None = None) -> np.ndarray:
+    """(F,) vertical shift that keeps the character's own feet at the motion's foot
+    heights: the rig's rest offsets differ a little from the skeleton the motion was made
+    for, so its lowest foot joint would float or sink by a few centimetres. Smoothed over
+    a few frames so that switching the lowest foot does not jitter."""
+    sk = core("skeleton")
+    if rig_pos is None:
+        rig_pos = rig_joint_positions(char, motion)
+    feet = [j for j in sk.FOOT_JOINTS if char.alignment.mapped[j]]
+    dz = positions[:, feet, 2].min(1) - rig_pos[:, feet, 2].min(1)
+    kernel = np.ones(5) / 5
+    padded = np.pad(dz, 2, mode="edge")
+    return np.convolve(padded, kernel, mode="valid")
+
+
+def apply_motion(context, obj, motion, action_name: str, frame_start: int, push_to_nla: bool = False,
+                 char: Character | None = None, clean_up_feet: bool = False):
+    """Resample ``motion`` (a core Motion, world frame) to the scene's frame rate, retarget
+    it onto the armature ``obj`` and key it as a new Action. Returns (action, kept).
+    ``clean_up_feet``: pin planted feet (see foot_cleanup; the last frame is kept)."""
+    char = char or character(obj)
+    fps = scene_fps(context.scene)
+    motion = core("resample").resample(motion, fps)
+    positions, world_rot = motion.forward_kinematics()
+    # Scale to the character: a motion made for another skeleton keeps its path shape,
+    # scaled about its start on the floor by the ratio of leg lengths.
+    ratio = float(char.bone_lengths[[3, 6]].sum() / max(1e-9, motion.skeleton.bone_lengths[[3, 6]].sum()))
+    pelvis = motion.root_translation.copy()
+    if abs(ratio - 1.0) > 0.01:
+        origin = np.array([pelvis[0, 0], pelvis[0, 1], 0.0])
+        pelvis = origin + (pelvis - origin) * ratio
+    # The motion's rotations are relative to ITS skeleton's rest directions: measure the
+    # rig's rest pose against those (the generator's skeletons have the template's).
+    alignment = align_rest(char.rig.joint_rest, np.asarray(motion.skeleton.offsets))
+    char = Character(char.obj, char.bone_map, char.rig, alignment, char.bone_lengths)
+    rig_pos = rig_joint_positions(char, motion)
+    pelvis = pelvis + feet_height_correction(char, motion, positions, rig_pos)[:, None] * np.array([0.0, 0.0, 1.0])
+    if clean_up_feet:
+        # The character's joints as they will be keyed (its own skeleton on the final
+        # pelvis path): hold its planted toes still by leg IK; the last frame stays.
+        keyed = rig_pos - motion.root_translation[:, None] + pelvis[:, None]
+        world_rot = foot_cleanup.pin_feet(keyed, world_rot, fps).world_rot
+    bases, location = pose_bases(char.rig, alignment, world_rot, pelvis)
+    action, kept = key_action(obj, char.rig, bases, location, frame_start, action_name, push_to_nla,
+                              getattr(char.bone_map, "properties", None))
+    last = frame_start + motion.num_frames - 1
+    if context.scene.frame_end < last:
+        context.scene.frame_end = last
+    return action, kept
+

@@ -1,0 +1,16 @@
+"""BVH export of a generated motion, through core's one BVH writer
+(``core.io.motion_bvh.write_motion_bvh``, which ``python -m core sample --bvh`` uses too):
+our 22 joints, Y up as Blender's importer expects, End Sites on the leaves, in metres
+unless ``units="cm"``."""
+
+from __future__ import annotations
+
+from .core_access import core
+
+
+def write_bvh(motion, path: str, fps: float | None = None, units: str = "m") -> None:
+    """Write a core Motion as BVH, resampled to ``fps`` first when given (the scene's
+    frame rate: the file then matches the keyed Action frame for frame)."""
+    if fps:
+        motion = core("resample").resample(motion, fps)
+    core("motion_bvh").write_motion_bvh(path, motion, units=units)
