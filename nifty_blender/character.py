@@ -1,5 +1,10 @@
 """The character: an armature read as what generation and keying need (its bone map,
-rest pose, alignment with NIFTY's skeleton and bone lengths).
+rest pose, alignment with NIFTY's skeleton and bone lengths), and its own settings.
+
+Per-character settings live on the armature object (``object.nifty``, see
+:mod:`nifty_blender.properties`), so one scene can hold several characters, each with
+its own bone map. Files saved before the bone map moved there kept it on the Scene
+(``scene.nifty.bone_map``): it is read as the fallback of a character that has none set.
 
 :func:`user_bone_map_dir` is the one place where the user's preset folder (from the
 preferences) is read; :func:`available_bone_maps` lists the built-in maps and the presets.
@@ -41,9 +46,15 @@ def available_bone_maps(context=None) -> dict[str, BoneMap]:
 
 
 def bone_map_choice(obj, scene=None) -> str:
-    """The Bone Map setting that applies to ``obj`` (the panel's, on the Scene)."""
-    settings = getattr(scene, "nifty", None) if scene is not None else None
-    return getattr(settings, "bone_map", AUTO) or AUTO
+    """The character's Bone Map setting: ``obj.nifty.bone_map`` where it is set, else the
+    Scene-level one of an older file, else Auto."""
+    own = getattr(obj, "nifty", None)
+    if own is not None and own.is_property_set("bone_map"):
+        return own.bone_map or AUTO
+    legacy = getattr(scene, "nifty", None) if scene is not None else None
+    if legacy is not None and legacy.is_property_set("bone_map"):
+        return legacy.bone_map or AUTO
+    return AUTO
 
 
 def template_offsets() -> np.ndarray:
@@ -52,11 +63,11 @@ def template_offsets() -> np.ndarray:
 
 
 def resolve_bone_map(obj, choice: str | None = None, maps: dict[str, BoneMap] | None = None) -> BoneMap:
-    """The bone map for armature ``obj``: ``choice`` (None: Auto) by name, or the one
-    detected from its bone names for Auto."""
+    """The bone map for armature ``obj``: ``choice`` (None: the character's own setting)
+    by name, or the one detected from its bone names for Auto."""
     check_armature(obj)
     if choice is None:
-        choice = AUTO
+        choice = bone_map_choice(obj)
     maps = available_bone_maps() if maps is None else maps
     names = [b.name for b in obj.data.bones]
     if choice and choice != AUTO:

@@ -13,7 +13,7 @@ class NIFTY_PT_main(bpy.types.Panel):
     bl_category = "NIFTY"
 
     def draw(self, context):
-        from .scene_read import default_target, scene_fps
+        from .scene_read import default_armature, default_target, scene_fps
 
         layout = self.layout
         layout.use_property_split = True
@@ -29,7 +29,9 @@ class NIFTY_PT_main(bpy.types.Panel):
         col.prop(s, "object_front")
         col = layout.column(align=True)
         col.prop(s, "character")
-        col.prop(s, "bone_map")
+        arm = default_armature(context, s)
+        if arm is not None:
+            col.prop(arm.nifty, "bone_map")  # the character's own setting
         col = layout.column(align=True)
         col.prop(s, "start_mode")
         if s.start_mode == "EMPTY":

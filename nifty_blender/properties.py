@@ -1,7 +1,10 @@
-"""The add-on's settings: one namespaced group on the Scene (``scene.nifty``, saved with
-the file) and one runtime group on the WindowManager (``window_manager.nifty``: progress
-and status of a running generation, and the bone-map editor's rows; never saved, so a
-cancelled run or a half-edited map leaves the scene exactly as it was).
+"""The add-on's settings: one namespaced group on the Scene (``scene.nifty``: the
+scene-wide choices of a generation, saved with the file), one on each Object
+(``object.nifty``: the settings of a character, on its armature, so a scene can hold
+several characters each with its own bone map), and one runtime group on the
+WindowManager (``window_manager.nifty``: progress and status of a running generation,
+and the bone-map editor's rows; never saved, so a cancelled run or a half-edited map
+leaves the scene exactly as it was).
 
 The bone-map editor lives on the WindowManager, not the Scene: it is a scratch pad
 whose product is a JSON preset file (which every file and the batch runner can use),
@@ -62,8 +65,10 @@ class NiftySceneSettings(bpy.types.PropertyGroup):
                             description="The object to sit on or lift (empty: the selected mesh)")
     character: PointerProperty(name="Character", type=bpy.types.Object, poll=_is_armature,
                                description="The armature to animate (empty: the active armature)")
-    bone_map: EnumProperty(name="Bone Map", items=_bone_map_items,
-                           description="How the armature's bones map onto NIFTY's 22 joints")
+    # LEGACY: files saved before the bone map moved onto the character kept it here; it
+    # is only read, as the fallback of a character whose own Bone Map is not set.
+    bone_map: EnumProperty(name="Bone Map (legacy)", items=_bone_map_items, options={"HIDDEN"},
+                           description="Files saved by older versions: the bone map of every character")
     start_mode: EnumProperty(name="Start", items=(
         ("CHARACTER", "Character", "Start where the character stands and faces at the current frame"),
         ("EMPTY", "Empty", "Start at an Empty, facing its local +Y axis"),
@@ -96,6 +101,13 @@ class NiftySceneSettings(bpy.types.PropertyGroup):
     library_seed: IntProperty(name="Variant", default=0, min=0)
 
 
+class NiftyCharacterSettings(bpy.types.PropertyGroup):
+    """The settings of one character, on its armature object (``object.nifty``)."""
+
+    bone_map: EnumProperty(name="Bone Map", items=_bone_map_items,
+                           description="How this armature's bones map onto NIFTY's 22 joints")
+
+
 class NiftyBoneMapRow(bpy.types.PropertyGroup):
     """One row of the bone-map editor: a NIFTY joint and the armature bone it maps to."""
 
@@ -116,14 +128,16 @@ class NiftyRuntimeState(bpy.types.PropertyGroup):
                                   description="The name of the saved preset (and of its JSON file)")
 
 
-CLASSES = (NiftyBoneMapRow, NiftySceneSettings, NiftyRuntimeState)
+CLASSES = (NiftyBoneMapRow, NiftyCharacterSettings, NiftySceneSettings, NiftyRuntimeState)
 
 
 def register_properties():
     bpy.types.Scene.nifty = PointerProperty(type=NiftySceneSettings)
+    bpy.types.Object.nifty = PointerProperty(type=NiftyCharacterSettings)
     bpy.types.WindowManager.nifty = PointerProperty(type=NiftyRuntimeState)
 
 
 def unregister_properties():
     del bpy.types.WindowManager.nifty
+    del bpy.types.Object.nifty
     del bpy.types.Scene.nifty

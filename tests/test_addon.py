@@ -298,8 +298,8 @@ def test_armature_with_no_mappable_bones():
     s.character, s.target = rig, chair
     # The button is disabled and says why ...
     _expect_error(bpy.ops.nifty.generate_sit, "No bone map fits 'Blob'")
-    # ... and forcing a map names what is missing.
-    s.bone_map = "Mixamo"
+    # ... and forcing a map (the character's own setting) names what is missing.
+    rig.nifty.bone_map = "Mixamo"
     _expect_error(bpy.ops.nifty.generate_sit, "does not fit armature 'Blob'.*lacks")
 
 

@@ -124,12 +124,12 @@ def test_editor_maps_an_odd_rig_saves_a_preset_and_generate_keys_it(preset_dir):
     assert "Odd Rig" in [i[0] for i in properties._bone_map_items(None, bpy.context)]
     assert bone_mapping.detect_bone_map([b.name for b in rig.data.bones],
                                         available_bone_maps(bpy.context)).name == "Odd Rig"
-    assert bpy.context.scene.nifty.bone_map == "AUTO"
+    assert rig.nifty.bone_map == "AUTO"
     assert bpy.ops.nifty.generate_sit() == {"FINISHED"}
     feet = [ODD[f] for f in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
     _check_sit(rig, chair, item, ODD["pelvis"], feet)
-    # Picking the preset by name works too.
-    bpy.context.scene.nifty.bone_map = "Odd Rig"
+    # Picking the preset by name (the character's Bone Map) works too.
+    rig.nifty.bone_map = "Odd Rig"
     assert bpy.ops.nifty.generate_sit() == {"FINISHED"}
 
 

@@ -191,7 +191,7 @@ def test_generate_sit_onto_generated_rigify_rig(rigify_blend):
     chair, item = add_chair((0.0, -1.6, 0.0), 0.0)  # the metarig faces -Y: the chair in front
     s = bpy.context.scene.nifty
     s.target, s.character, s.object_front = chair, rig, "POS_Y"
-    assert s.bone_map == "AUTO"
+    assert rig.nifty.bone_map == "AUTO"
 
     assert bpy.ops.nifty.generate_sit() == {"FINISHED"}
 
