@@ -1,5 +1,6 @@
 """Our motions exported as BVH: round trip, and Blender's own importer puts every joint
-where core had it; metres by default, centimetres on request, End Sites on the leaves."""
+where core had it; metres by default, centimetres on request, End Sites on the leaves;
+and the add-on's export writes the very file the CLI's writer does (one BVH writer)."""
 
 import numpy as np
 import pytest
@@ -56,3 +57,19 @@ def test_units_and_end_sites(tmp_path, clip_motion):
     assert np.abs(back.joints() - clip_motion.joints()).max() < 1e-4
     with pytest.raises(ValueError, match="units"):
         write_motion_bvh(tmp_path / "x.bvh", clip_motion, units="inch")
+
+
+def test_addon_export_writes_the_cli_writers_file(tmp_path, clip_motion):
+    """The same motion through ``python -m core sample --bvh``'s writer and through the
+    add-on's export (batch --bvh): byte for byte the same file."""
+    pytest.importorskip("bpy")
+    from core.motion.resample import resample
+    from nifty_blender.bvh_export import write_bvh
+
+    write_motion_bvh(tmp_path / "cli.bvh", clip_motion)
+    write_bvh(clip_motion, str(tmp_path / "addon.bvh"))
+    assert (tmp_path / "cli.bvh").read_bytes() == (tmp_path / "addon.bvh").read_bytes()
+    # At the scene's frame rate: the CLI writer given the same resampled motion.
+    write_motion_bvh(tmp_path / "cli24.bvh", resample(clip_motion, 24.0), units="cm")
+    write_bvh(clip_motion, str(tmp_path / "addon24.bvh"), fps=24.0, units="cm")
+    assert (tmp_path / "cli24.bvh").read_bytes() == (tmp_path / "addon24.bvh").read_bytes()
