@@ -11,13 +11,11 @@ import bpy
 from bpy.props import EnumProperty, StringProperty
 
 from . import bone_mapping
-from .bone_mapping import BoneMap
-from .character import available_bone_maps, bone_map_choice, resolve_bone_map, template_offsets, user_bone_map_dir
 from .core_access import RetargetError, is_user_error
 from .joints import JOINT_NAMES
-from .rig_math import align_rest
-from .rig_read import read_rig_rest
 from .scene_read import default_armature
+
+# (The character and rig modules are imported on first use: registering stays light.)
 
 
 class NIFTY_OT_save_bone_map(bpy.types.Operator):
@@ -36,14 +34,16 @@ class NIFTY_OT_save_bone_map(bpy.types.Operator):
         return True
 
     def execute(self, context):
+        from .character import available_bone_maps, bone_map_choice, resolve_bone_map, user_bone_map_dir
+
         arm = default_armature(context, context.scene.nifty)
         try:
             found = resolve_bone_map(arm, bone_map_choice(arm, context.scene), available_bone_maps(context))
             bones = found.resolve([b.name for b in arm.data.bones])
         except RetargetError:
             bones = {}
-        m = BoneMap(name=self.name, bones={j: bones.get(j, "") for j in JOINT_NAMES},
-                    description=f"Saved from '{arm.name}'")
+        m = bone_mapping.BoneMap(name=self.name, bones={j: bones.get(j, "") for j in JOINT_NAMES},
+                                 description=f"Saved from '{arm.name}'")
         path = os.path.join(user_bone_map_dir(context), bpy.path.clean_name(self.name) + ".json")
         m.save_json(path)
         self.report({"INFO"}, f"Saved {path}: fill in the empty bone names, then pick '{self.name}' as Bone Map")
@@ -60,6 +60,8 @@ def editor_rows(context) -> dict[str, str]:
 
 
 def _fill_source_items(self, context):
+    from .character import available_bone_maps
+
     items = [("AUTO", "Auto-detect", "The map detected from the bone names"),
              ("EMPTY", "Empty", "Clear every row")]
     try:
@@ -98,6 +100,8 @@ class NIFTY_OT_bone_map_fill(_BoneMapEditorBase, bpy.types.Operator):
     source: EnumProperty(name="From", items=_fill_source_items)
 
     def execute(self, context):
+        from .character import available_bone_maps
+
         arm = self._armature(context)
         names = [b.name for b in arm.data.bones]
         maps = available_bone_maps(context)
@@ -172,6 +176,10 @@ class NIFTY_OT_bone_map_save_edited(_BoneMapEditorBase, bpy.types.Operator):
     name: StringProperty(name="Name", default="", description="Preset name (empty: the editor's Preset Name)")
 
     def execute(self, context):
+        from .character import template_offsets, user_bone_map_dir
+        from .rig_math import align_rest
+        from .rig_read import read_rig_rest
+
         arm = self._armature(context)
         name = (self.name or context.window_manager.nifty.bone_map_name).strip()
         try:

@@ -25,11 +25,11 @@ import numpy as np
 
 from . import runtime
 from .core_access import input_error, is_user_error
-from .job import TICK_BUDGET_S, TICK_INTERVAL_S, new_job
 from .joints import PARENTS
 from .preview_lines import DrawItem, PreviewData, candidate_joints, draw_items
 from .runtime import REGEN_DELAY_S
-from .scene_read import front_arrow
+
+# (The job runner, nifty_blender.job, is imported on first use: registering stays light.)
 
 # --------------------------------------------------------------------------------------
 # The previewed data (in the runtime state)
@@ -162,6 +162,8 @@ def is_registered() -> bool:
 
 def data_from_job(context, job, chosen: int | None = None) -> PreviewData:
     """The preview of a finished GenerationJob (its candidates, scores, target arrow)."""
+    from .scene_read import front_arrow
+
     result = job.result
     i = job.inputs
     target = bpy.data.objects.get(i.target_name)
@@ -228,10 +230,14 @@ def _timer():
     return tick(bpy.context)
 
 
-def tick(context, now: float | None = None, budget_s: float = TICK_BUDGET_S) -> float | None:
+def tick(context, now: float | None = None, budget_s: float | None = None) -> float | None:
     """One timer call: wait out the pause, then start the regeneration and step it for
-    ``budget_s``. Returns the seconds until the next call, or None when finished (or
-    nothing to do). ``now``: the clock reading to use (tests pass one)."""
+    ``budget_s`` (default: the job runner's TICK_BUDGET_S). Returns the seconds until the
+    next call, or None when finished (or nothing to do). ``now``: the clock reading to
+    use (tests pass one)."""
+    from .job import TICK_BUDGET_S, TICK_INTERVAL_S
+
+    budget_s = TICK_BUDGET_S if budget_s is None else budget_s
     state = runtime.state()
     if state is None:
         return None
@@ -289,4 +295,6 @@ def _regeneration_job(context):
     if target is None or armature is None:
         missing = data.target_name if target is None else data.armature_name
         raise input_error(f"'{missing}' is gone: generate again to preview")
+    from .job import new_job
+
     return new_job(context, data.action, target=target, armature=armature)

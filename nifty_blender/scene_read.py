@@ -8,12 +8,15 @@ character the panel means when none is picked. Nothing here writes to the scene.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import bpy
 import numpy as np
 
 from .core_access import input_error, mesh_error
-from .rig_math import RigRest
+
+if TYPE_CHECKING:
+    from .rig_math import RigRest
 
 
 def scene_fps(scene) -> float:
