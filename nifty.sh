@@ -67,7 +67,7 @@ case "${1:-}" in
         ;;
     test)
         setup
-        # The Blender 5.0 smoke test (tests/test_bpy5_smoke.py) runs in .venv-bpy5/:
+        # The Blender 5.0 smoke test (tests/addon/test_bpy5_smoke.py) runs in .venv-bpy5/:
         # ~75 s to make once (2 GB), then reused. NIFTY_NO_BPY5=1 leaves it out (skipped).
         if [ -z "${NIFTY_NO_BPY5:-}" ]; then setup_bpy5; fi
         shift

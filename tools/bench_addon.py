@@ -18,7 +18,7 @@ Prints, one line each:
    Generate Sit, each with its time and its peak memory (RSS high-water mark, reset
    before each step where Linux allows it).
 
-``add_big_box`` is shared with tests/test_addon_bigmesh.py.
+``add_big_box`` (tests/addon/addon_bigbox.py) is shared with tests/addon/test_addon_bigmesh.py.
 """
 
 from __future__ import annotations
@@ -36,86 +36,20 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 
 
-# --------------------------------------------------------------------------------------
-# A big target, fast: numpy arrays -> foreach_set (no Python loop over faces)
+def _load_bigbox():
+    """tests/addon/addon_bigbox.py (the big box and the memory figures, shared with the tests)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("addon_bigbox", REPO / "tests" / "addon" / "addon_bigbox.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # (dataclasses look their module up)
+    spec.loader.exec_module(module)
+    return module
 
 
-def big_box_arrays(per_side: int, size=(0.5, 0.5, 0.45)) -> tuple[np.ndarray, np.ndarray]:
-    """A closed box (six grids of per_side x per_side quads, outward normals, its base
-    centred on the origin): vertices (V, 3) float32, quads (6 per_side^2, 4) int32."""
-    n = int(per_side)
-    u = np.linspace(0.0, 1.0, n + 1)
-    gu, gv = (g.ravel() for g in np.meshgrid(u, u, indexing="ij"))
-    sides = (((0, 0, 0), (0, 1, 0), (1, 0, 0)),   # bottom, -z
-             ((0, 0, 1), (1, 0, 0), (0, 1, 0)),   # top, +z
-             ((0, 0, 0), (1, 0, 0), (0, 0, 1)),   # -y
-             ((0, 1, 0), (0, 0, 1), (1, 0, 0)),   # +y
-             ((0, 0, 0), (0, 0, 1), (0, 1, 0)),   # -x
-             ((1, 0, 0), (0, 1, 0), (0, 0, 1)))   # +x
-    verts = np.concatenate([np.asarray(o, float) + gu[:, None] * np.asarray(a, float) + gv[:, None] * np.asarray(b, float)
-                            for o, a, b in sides])
-    verts = verts * np.asarray(size) - np.array([size[0] / 2, size[1] / 2, 0.0])
-    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    base = (i * (n + 1) + j).ravel()
-    quad = np.stack([base, base + n + 1, base + n + 2, base + 1], axis=1)
-    quads = np.concatenate([quad + k * (n + 1) ** 2 for k in range(6)])
-    return verts.astype(np.float32), quads.astype(np.int32)
-
-
-def add_big_box(bpy, name: str = "Big Box", per_side: int = 578, location=(0.0, 1.6, 0.0), rotation_z: float = 0.0):
-    """Link a big box mesh object into the scene (per_side 578: 2,004,504 quads)."""
-    verts, quads = big_box_arrays(per_side)
-    mesh = bpy.data.meshes.new(name)
-    mesh.vertices.add(len(verts))
-    mesh.vertices.foreach_set("co", verts.ravel())
-    mesh.loops.add(quads.size)
-    mesh.loops.foreach_set("vertex_index", quads.ravel())
-    mesh.polygons.add(len(quads))
-    mesh.polygons.foreach_set("loop_start", np.arange(0, quads.size, 4, dtype=np.int32))
-    mesh.update(calc_edges=True)
-    obj = bpy.data.objects.new(name, mesh)
-    bpy.context.collection.objects.link(obj)
-    obj.location = location
-    obj.rotation_euler = (0.0, 0.0, rotation_z)
-    return obj
-
-
-# --------------------------------------------------------------------------------------
-# Memory
-
-
-def reset_peak_rss() -> bool:
-    """Reset this process's RSS high-water mark (Linux: /proc/self/clear_refs, 5)."""
-    try:
-        with open("/proc/self/clear_refs", "w") as f:
-            f.write("5")
-        return True
-    except OSError:
-        return False
-
-
-def peak_rss_mb() -> float:
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    import resource
-
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-
-
-def rss_mb() -> float:
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return float("nan")
+_bigbox = _load_bigbox()
+add_big_box, peak_rss_mb, reset_peak_rss, rss_mb = (_bigbox.add_big_box, _bigbox.peak_rss_mb,
+                                                     _bigbox.reset_peak_rss, _bigbox.rss_mb)
 
 
 class Step:
@@ -158,8 +92,7 @@ _ENABLE = (
 
 
 def enable_figures() -> dict:
-    out = subprocess.run([sys.executable, "-c", _ENABLE], capture_output=True, text=True, timeout=300,
-                         env={**os.environ, "NIFTY_GENERATOR": "nifty"})
+    out = subprocess.run([sys.executable, "-c", _ENABLE], capture_output=True, text=True, timeout=300)
     if out.returncode != 0:
         raise RuntimeError(out.stderr[-2000:])
     import ast
@@ -179,15 +112,16 @@ def _generate_sit(bpy) -> float:
 
 def preview_refresh(bpy) -> dict:
     """A slider move -> the debounced regeneration, ticked like the timer does."""
-    from nifty_blender import preview
+    from nifty_blender import job, preview, runtime
 
     context = bpy.context
     s = context.scene.nifty
     before = preview.get()
     assert before is not None and s.auto_preview
     s.guidance = 1.5  # the update callback schedules the regeneration (0.8 s pause)
-    assert preview.DEBOUNCE.due is not None, "moving the slider did not schedule a regeneration"
-    due = preview.DEBOUNCE.due
+    debounce = runtime.state().debounce
+    assert debounce.due is not None, "moving the slider did not schedule a regeneration"
+    due = debounce.due
     ticks, t0 = 0, time.perf_counter()
     wait = preview.tick(context, now=due)  # the first tick after the pause: starts the job
     ticks += 1
@@ -198,10 +132,10 @@ def preview_refresh(bpy) -> dict:
     if bpy.app.timers.is_registered(preview._timer):
         bpy.app.timers.unregister(preview._timer)
     after = preview.get()
-    assert after is not None and after is not before and after.job is not before.job, preview.STORE.message
+    assert after is not None and after is not before and after.job is not before.job, preview.message()
     return {"compute_s": round(compute, 3), "ticks": ticks,
-            "wall_in_blender_s": round(compute + (ticks - 1) * preview.TICK_INTERVAL_S, 3),
-            "plus_debounce_pause_s": preview.REGEN_DELAY_S, "candidates": after.num_candidates}
+            "wall_in_blender_s": round(compute + (ticks - 1) * job.TICK_INTERVAL_S, 3),
+            "plus_debounce_pause_s": runtime.REGEN_DELAY_S, "candidates": after.num_candidates}
 
 
 def main(argv=None) -> int:
@@ -209,7 +143,6 @@ def main(argv=None) -> int:
     p.add_argument("--per-side", type=int, default=578, help="quads per box side and row (578: 2.0 M faces)")
     p.add_argument("--json", action="store_true", help="also print all figures as one JSON line")
     args = p.parse_args(argv)
-    os.environ["NIFTY_GENERATOR"] = "nifty"  # the product's generator, whatever the caller set
     figures = {"omp_num_threads": os.environ.get("OMP_NUM_THREADS"), "cpu_count": os.cpu_count()}
 
     figures["enable"] = e = enable_figures()
@@ -219,10 +152,9 @@ def main(argv=None) -> int:
     import bpy
 
     sys.path.insert(0, str(REPO))
-    sys.path.insert(0, str(REPO / "tools"))
     bpy.ops.wm.read_factory_settings(use_empty=True)  # the only reset in this process
     import nifty_blender
-    from nifty_blender import bridge
+    from nifty_blender import job, scene_read
 
     nifty_blender.register()
     scene = bpy.context.scene
@@ -245,7 +177,7 @@ def main(argv=None) -> int:
     print(f"Generate Sit (NIFTY character + library chair, {s.candidates} candidates x {s.steps} steps, real model): "
           f"first press {cold:.2f} s (loads {loads}), second {warm:.2f} s", flush=True)
     with Step() as st:
-        bridge.gather_inputs(bpy.context, s, "sit")
+        job.gather_inputs(bpy.context, s, "sit")
     figures["gather_inputs_chair"] = st.figure()
 
     figures["preview_refresh"] = r = preview_refresh(bpy)
@@ -266,11 +198,11 @@ def main(argv=None) -> int:
     chair.hide_set(True)
     s.target = big
     with Step() as st:
-        verts_w, tris = bridge.mesh_world_arrays(big, bpy.context.evaluated_depsgraph_get())
+        verts_w, tris = scene_read.mesh_world_arrays(big, bpy.context.evaluated_depsgraph_get())
     figures["big_mesh_world_arrays"] = {**st.figure(), "triangles": len(tris)}
     del verts_w, tris
     with Step() as st:
-        inputs = bridge.gather_inputs(bpy.context, s, "sit")
+        inputs = job.gather_inputs(bpy.context, s, "sit")
     figures["big_gather_inputs"] = {**st.figure(), "triangles": len(inputs.faces)}
     print(f"2M target: mesh conversion {figures['big_mesh_world_arrays']['seconds']:.2f} s; gather inputs "
           f"{st.seconds:.2f} s, {len(inputs.faces):,} triangles, peak RSS {st.peak_mb:.0f} MB "

@@ -106,3 +106,10 @@ def test_manifest_and_errors(tmp_path, cmu_dir):
     )
     with pytest.raises(MocapError, match="missing joints"):
         load_cmu_clip(tmp_path, ClipInfo("x.bvh", "x", "x", "x", ""))
+
+
+def test_the_default_mocap_folder_is_the_shared_one_beside_the_repository(cmu_dir, monkeypatch):
+    from core.factory.mocap.cached_set import default_mocap_dir
+
+    monkeypatch.delenv("NIFTY_MOCAP_DIR", raising=False)
+    assert default_mocap_dir() == cmu_dir.resolve()

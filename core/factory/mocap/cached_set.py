@@ -56,7 +56,7 @@ def default_mocap_dir() -> Path | None:
     env = os.environ.get("NIFTY_MOCAP_DIR")
     if env:
         return Path(env)
-    candidate = Path(__file__).resolve().parents[2].parent / "shared" / "mocap" / "cmu"
+    candidate = Path(__file__).resolve().parents[3].parent / "shared" / "mocap" / "cmu"  # <repo>/../shared
     return candidate if candidate.is_dir() else None
 
 

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 pytest.importorskip("bpy")
 
@@ -352,7 +352,7 @@ def test_no_wheels_zip_validates_installs_and_generates(tmp_path):
     assert f'Success parsing TOML in "{zip_path}"' in r.stdout
     assert r.stdout.strip().splitlines()[-1].startswith(f"build.py: built and validated {zip_path} (")
     names = zipfile.ZipFile(zip_path).namelist()
-    assert "blender_manifest.toml" in names and "__init__.py" in names and "bridge.py" in names
+    assert "blender_manifest.toml" in names and "__init__.py" in names and "core_access.py" in names
     assert "_nifty_core/skeleton.py" in names and not any(n.startswith("core/") for n in names)
     assert not any(n.startswith("_nifty_core/commands/") for n in names)
     # the runtime only: no factory module, no command line
