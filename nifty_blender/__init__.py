@@ -15,7 +15,7 @@ only through :mod:`nifty_blender.core_access`. Split by concern:
 * ``rig_math``, ``rig_constraints``, ``quaternions``   the pure numpy retargeting math
 * ``job``              the one job runner: Generate, the preview's regeneration, batch
 * ``apply``, ``keying``   a motion fitted to the character and keyed as a new Action
-* ``foot_cleanup``     Clean Up Feet (numpy)
+* Clean Up Feet is core's ``generate.feet`` (through core_access)
 * ``preview``, ``preview_lines``   the viewport preview and its line geometry
 * ``bvh_export``       BVH through core's one writer
 * ``operators``, ``operators_bone_map``, ``panels``, ``progress``, ``batch``

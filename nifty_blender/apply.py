@@ -1,12 +1,12 @@
-"""Applying a generated motion to a character: resampled to the scene's frame rate,
-scaled to the character, its feet kept at the motion's heights (and, with Clean Up
-Feet, planted feet held still), retargeted onto the rig and keyed as a new Action."""
+"""Applying a generated motion to a character: with Clean Up Feet, core's finishing pass
+(soles on the floor, planted feet held still), resampled to the scene's frame rate,
+scaled to the character, its feet kept at the motion's heights, retargeted onto the rig
+and keyed as a new Action."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from . import foot_cleanup
 from .character import Character, character
 from .core_access import core
 from .keying import key_action
@@ -49,9 +49,12 @@ def apply_motion(context, obj, motion, action_name: str, frame_start: int, push_
                  char: Character | None = None, clean_up_feet: bool = False):
     """Resample ``motion`` (a core Motion, world frame) to the scene's frame rate, retarget
     it onto the armature ``obj`` and key it as a new Action. Returns (action, kept).
-    ``clean_up_feet``: pin planted feet (see foot_cleanup; the last frame is kept)."""
+    ``clean_up_feet``: core's finishing pass first (``core.generate.feet``: soles on the
+    floor, planted feet held still by leg IK; the pelvis path stays)."""
     char = char or character(obj)
     fps = scene_fps(context.scene)
+    if clean_up_feet:
+        motion = core("feet").finish_feet(motion).motion
     motion = core("resample").resample(motion, fps)
     positions, world_rot = motion.forward_kinematics()
     # Scale to the character: a motion made for another skeleton keeps its path shape,
@@ -67,11 +70,6 @@ def apply_motion(context, obj, motion, action_name: str, frame_start: int, push_
     char = Character(char.obj, char.bone_map, char.rig, alignment, char.bone_lengths)
     rig_pos = rig_joint_positions(char, motion)
     pelvis = pelvis + feet_height_correction(char, motion, positions, rig_pos)[:, None] * np.array([0.0, 0.0, 1.0])
-    if clean_up_feet:
-        # The character's joints as they will be keyed (its own skeleton on the final
-        # pelvis path): hold its planted toes still by leg IK; the last frame stays.
-        keyed = rig_pos - motion.root_translation[:, None] + pelvis[:, None]
-        world_rot = foot_cleanup.pin_feet(keyed, world_rot, fps).world_rot
     bases, location = pose_bases(char.rig, alignment, world_rot, pelvis)
     action, kept = key_action(obj, char.rig, bases, location, frame_start, action_name, push_to_nla,
                               getattr(char.bone_map, "properties", None))

@@ -146,6 +146,7 @@ def nifty_steps(i: Inputs):
         facing_deg=float(i.facing_deg), bone_lengths=tuple(float(x) for x in i.bone_lengths),
         num_samples=i.num_samples, seed=i.seed, steps=i.steps, guidance=i.guidance, cfg=i.cfg,
         front=i.front, weights_dir=_weights_for(i.weights_dir, i.action),
+        finish_feet=False,  # Clean Up Feet is applied when a candidate is keyed (apply.py): it can be toggled after
     )
     return gen.generate_interaction_steps(request)
 

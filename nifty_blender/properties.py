@@ -91,8 +91,8 @@ class NiftySceneSettings(bpy.types.PropertyGroup):
                                description="Regenerate the viewport preview (not the keys) when a sampling "
                                            "setting changes")
     clean_up_feet: BoolProperty(name="Clean Up Feet", default=True,
-                                description="When keying, hold planted feet still (leg IK); the final pose "
-                                            "is never changed")
+                                description="When keying, put the soles on the floor and hold planted feet "
+                                            "still (leg IK); the body's path and upper body are kept")
     object_front: EnumProperty(name="Front", items=FRONT_ITEMS, default="AUTO",
                                description="Which way the object's front faces (drawn as an arrow)")
     push_to_nla: BoolProperty(name="Push to NLA", default=False,

@@ -97,7 +97,8 @@ def _check_sit(rig, chair, item, pelvis_bone, foot_bones):
     assert 0.0 < pelvis[2] - seat.height < 0.3, (pelvis[2], seat.height)
     start = world_heads(rig, first)
     lowest = min(start[b][2] for b in foot_bones)
-    assert abs(lowest) < 0.03, f"feet {lowest * 100:.1f} cm from the floor at the start"
+    # the foot joints stand on the sole (the NIFTY body's toe joint is 3 cm above it), never below the floor
+    assert -0.01 < lowest < 0.06, f"feet {lowest * 100:.1f} cm from the floor at the start"
     return action
 
 
@@ -153,7 +154,7 @@ def test_generate_lift_onto_box():
     assert action.name == "NIFTY Lift Box"
     first, last = (int(x) for x in action.frame_range)
     start, end = world_heads(rig, first), world_heads(rig, last)
-    assert abs(min(start[b][2] for b in FEET)) < 0.03
+    assert -0.01 < min(start[b][2] for b in FEET) < 0.06  # the foot joints stand on the sole, above the floor
     # At the end the hands are low, near the box.
     wrists = (end["left_wrist"] + end["right_wrist"]) / 2
     assert np.linalg.norm(wrists[:2] - np.array([0.0, 1.4])) < 0.8

@@ -149,4 +149,4 @@ def test_generate_sit_on_a_two_million_face_target():
     pelvis = world_heads(rig, last)["pelvis"]
     assert np.linalg.norm(pelvis[:2] - np.array([0.0, 1.6])) < 0.3  # over the box's top
     assert 0.45 < pelvis[2] < 0.45 + 0.3
-    assert abs(min(world_heads(rig, first)[b][2] for b in ("left_foot", "right_foot", "left_ankle", "right_ankle"))) < 0.03
+    assert -0.01 < min(world_heads(rig, first)[b][2] for b in ("left_foot", "right_foot", "left_ankle", "right_ankle")) < 0.06

@@ -43,5 +43,5 @@ def test_real_generator_keys_the_character(real_generator, action, kind):
     first, last = (int(x) for x in a.frame_range)
     assert last - first + 1 == 150  # 5 s at the scene's 30 fps
     start, end = world_heads(rig, first), world_heads(rig, last)
-    assert abs(min(start[b][2] for b in FEET)) < 0.03
+    assert -0.01 < min(start[b][2] for b in FEET) < 0.06  # the foot joints stand on the sole, above the floor
     assert np.linalg.norm(end["pelvis"][:2] - np.array([0.0, 1.5])) < 1.0

@@ -4,8 +4,9 @@ mode); candidates listed, picked and applied; Clear Preview; the debounced live
 regeneration (driven through preview.tick with an explicit clock), which keys nothing;
 clean-up on file load and unregister.
 
-Also the keying clean-up "Clean Up Feet" (nifty_blender.foot_cleanup): planted toes
-stop sliding on a motion with artificial sliding, and the last frame never changes.
+Also the keying clean-up "Clean Up Feet" (core.generate.feet, tested on its own in
+tests/runtime/test_feet.py): keyed with it, the planted toes slide less, the soles stay
+on the floor, and the body above the legs is keyed as without it.
 
 Generation uses the TEST STAND-IN generator (tests/addon/addon_standin.py, installed by
 test_addon_helpers.fresh_scene), as in test_addon.py."""
@@ -303,118 +304,22 @@ def test_panels_draw_without_errors():
 # Clean Up Feet
 
 
-def synthetic_walk(frames=121, fps=30.0, speed=1.2, period=30, slide_cm=1.2, leg=0.45):
-    """(F, 22, 3) a walk (legs only matter): each foot planted 60% of a 1 s cycle, and,
-    as artificial sliding, planted feet creeping backwards ``slide_cm`` per frame."""
-    t = np.arange(frames)
-    pelvis_y = speed * t / fps
-    joints = np.zeros((frames, 22, 3))
-    joints[:, :, 1] = pelvis_y[:, None]
-    joints[:, :, 2] = 0.95
-    stride = speed * period / fps
-    for k, (hip, knee, ankle, toe, phase0) in enumerate(((1, 4, 7, 10, 0.0), (2, 5, 8, 11, 0.5))):
-        x = 0.1 if k == 0 else -0.1
-        phase = (t / period + phase0) % 1.0
-        plant_y = (np.floor(t / period + phase0) + 0.3 - phase0) * stride
-        swing = phase >= 0.6
-        s = np.clip((phase - 0.6) / 0.4, 0, 1)
-        y = np.where(swing, plant_y + (0.5 - 0.5 * np.cos(np.pi * s)) * stride, plant_y)
-        y = y - np.where(swing, 0.0, slide_cm / 100 * (phase * period - 0.3 * period))
-        z = np.where(swing, 0.08 * np.sin(np.pi * s), 0.0)
-        hip_p = np.stack([np.full(frames, x), pelvis_y, np.full(frames, 0.9)], -1)
-        ankle_p = np.stack([np.full(frames, x), y, z + 0.08], -1)
-        d = ankle_p - hip_p
-        dist = np.linalg.norm(d, axis=-1)
-        bend = np.array([0, 1.0, 0]) - (d[:, 1] / dist ** 2)[:, None] * d
-        bend /= np.linalg.norm(bend, axis=-1, keepdims=True)
-        knee_p = hip_p + d / 2 + bend * np.sqrt(np.maximum(leg ** 2 - (dist / 2) ** 2, 0))[:, None]
-        joints[:, hip], joints[:, knee], joints[:, ankle] = hip_p, knee_p, ankle_p
-        joints[:, toe] = ankle_p + np.array([0, 0.12, -0.06])
-    return joints
-
-
-def test_planted_detection_has_hysteresis():
-    from nifty_blender.foot_cleanup import ContactConfig, planted_mask, spans
-
-    c = ContactConfig()
-    height = np.array([0.10, 0.02, 0.02, 0.04, 0.04, 0.02, 0.06, 0.02, 0.04, 0.04])
-    speed = np.full(10, 0.1)
-    mask = planted_mask(height, speed, 30.0, c)
-    # enters at 2 cm, stays through 4 cm, leaves at 6 cm; 4 cm alone does not re-enter
-    assert mask.tolist() == [False, True, True, True, True, True, False, True, True, True]
-    assert spans(mask) == [(1, 6), (7, 10)]
-    fast = planted_mask(height, np.full(10, 2.0), 30.0, c)
-    assert not fast.any()  # a swinging foot near the floor is not planted
-
-
-def test_pin_feet_stops_the_sliding_and_keeps_the_last_frame():
-    from core.factory.metrics.foot_skate import foot_skating
-    from nifty_blender import foot_cleanup as fc
-
-    joints = synthetic_walk()
-    rot = np.broadcast_to(np.eye(3), joints.shape[:2] + (3, 3))
-    contacts = fc.foot_contacts(joints, 30.0)
-    assert 0.4 < contacts.mean() < 0.7 and len(fc.spans(contacts[:, 0])) == 4
-    out = fc.pin_feet(joints, rot, 30.0)
-    before = fc.planted_slide_cm_per_frame(joints, contacts, 30.0)
-    after = fc.planted_slide_cm_per_frame(out.joints, contacts, 30.0)
-    assert before == pytest.approx(1.2, abs=0.05)
-    assert after < 0.1 * before, (before, after)
-    assert foot_skating(out.joints) < 0.6 * foot_skating(joints)  # the paper's metric (right toe) too
-    # The final pose (the contact) and the first (the start) are exactly as generated.
-    np.testing.assert_array_equal(out.joints[-1], joints[-1])
-    np.testing.assert_array_equal(out.joints[0], joints[0])
-    np.testing.assert_array_equal(out.world_rot[-1], rot[-1])
-    # Bones keep their lengths; the pelvis and upper body do not move; heights stay.
-    for a, b in ((1, 4), (4, 7), (2, 5), (5, 8), (7, 10), (8, 11)):
-        np.testing.assert_allclose(np.linalg.norm(out.joints[:, b] - out.joints[:, a], axis=-1),
-                                   np.linalg.norm(joints[:, b] - joints[:, a], axis=-1), atol=1e-9)
-    np.testing.assert_array_equal(out.joints[:, [0, 1, 2, 3, 15]], joints[:, [0, 1, 2, 3, 15]])
-    np.testing.assert_allclose(out.joints[:, [10, 11], 2], joints[:, [10, 11], 2], atol=0.02)
-
-
-@needs_mocap
-def test_pin_feet_rotations_agree_with_forward_kinematics():
-    """On a real CMU clip with artificial sliding (the root shaken back and forth), the
-    new thigh and shin rotations put the knee and ankle where the IK says."""
-    from core.factory.mocap import cmu
-    from core.factory.mocap.cached_set import default_mocap_dir
-    from nifty_blender import foot_cleanup as fc
-
-    info = cmu.ClipInfo("sit/13_01.bvh", "13_01", "13", "sit", "")
-    motion = cmu.load_cmu_clip(default_mocap_dir(), info).motion.slice(0, 150)
-    pos, rot = motion.forward_kinematics()
-    t = np.arange(len(pos))
-    wobble = 0.04 * np.sin(2 * np.pi * t / 20)[:, None] * np.array([1.0, 0.5, 0.0])
-    pos = pos + wobble[:, None]
-    out = fc.pin_feet(pos, rot, 30.0)
-    offsets = motion.skeleton.offsets
-    for hip, knee, ankle, _ in fc.LEGS:
-        knee_fk = out.joints[:, hip] + np.einsum("fij,j->fi", out.world_rot[:, hip], offsets[knee])
-        ankle_fk = out.joints[:, knee] + np.einsum("fij,j->fi", out.world_rot[:, knee], offsets[ankle])
-        np.testing.assert_allclose(knee_fk, out.joints[:, knee], atol=1e-6)
-        np.testing.assert_allclose(ankle_fk, out.joints[:, ankle], atol=1e-6)
-    contacts = out.contacts
-    assert contacts.any()
-    slide_before = fc.planted_slide_cm_per_frame(pos, contacts, 30)
-    assert fc.planted_slide_cm_per_frame(out.joints, contacts, 30) < 0.5 * slide_before
-    np.testing.assert_array_equal(out.world_rot[-1], rot[-1])
-
-
 def _toe_slide_cm(rig, first, last):
-    """Mean horizontal slide (cm/frame) of the keyed toes while they are low and slow."""
-    from nifty_blender import foot_cleanup as fc
+    """Mean horizontal slide (cm/frame) of the keyed toes while they are low and slow
+    (the toe joint within 5 cm of its own low level, under 0.6 m/s)."""
+    from core.generate.feet import horizontal_speed, planted_mask, planted_slide_cm_per_frame
 
     heads = [world_heads(rig, f) for f in range(first, last + 1)]
     joints = np.zeros((len(heads), 22, 3))
     for j, name in enumerate(("left_foot", "right_foot", "left_ankle", "right_ankle")):
         joints[:, (10, 11, 7, 8)[j]] = [h[name] for h in heads]
-    contacts = fc.foot_contacts(joints, 30.0)
-    return fc.planted_slide_cm_per_frame(joints, contacts, 30.0), heads[-1], heads[0]
+    contacts = np.stack([planted_mask(joints[:, t, 2] - np.percentile(joints[:, t, 2], 5),
+                                      horizontal_speed(joints[:, t], 30.0), 30.0) for t in (10, 11)], axis=1)
+    return planted_slide_cm_per_frame(joints, contacts, 30.0), heads[-1], heads[0]
 
 
 @needs_mocap
-def test_generate_sit_with_and_without_clean_up_feet_ends_in_the_same_pose():
+def test_generate_sit_with_and_without_clean_up_feet_keeps_the_body_and_moves_the_legs():
     from nifty_blender import runtime
     from nifty_blender.job import gather_inputs
 
@@ -433,8 +338,10 @@ def test_generate_sit_with_and_without_clean_up_feet_ends_in_the_same_pose():
     plain, _ = job.apply(bpy.context)
     assert rig.animation_data.action == plain != cleaned
     slide_plain, end_plain, start_plain = _toe_slide_cm(rig, first, last)
-    for bone in end_plain:
-        np.testing.assert_allclose(end_clean[bone], end_plain[bone], atol=1e-5, err_msg=bone)
-        np.testing.assert_allclose(start_clean[bone], start_plain[bone], atol=1e-5, err_msg=bone)
+    legs = {f"{side}_{j}" for side in ("left", "right") for j in ("knee", "ankle", "foot")}
+    for bone in end_plain:  # the pelvis path and the body above the legs are as generated
+        if bone not in legs:
+            np.testing.assert_allclose(end_clean[bone], end_plain[bone], atol=1e-5, err_msg=bone)
+            np.testing.assert_allclose(start_clean[bone], start_plain[bone], atol=1e-5, err_msg=bone)
     assert slide_clean <= slide_plain, (slide_clean, slide_plain)
     print(f"keyed toe slide: {slide_plain:.3f} -> {slide_clean:.3f} cm/frame")

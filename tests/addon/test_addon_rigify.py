@@ -224,7 +224,8 @@ def test_generate_sit_onto_generated_rigify_rig(rigify_blend):
     assert 0.0 < pelvis[2] - seat.height < 0.3, (pelvis[2], seat.height)
     start = _evaluated(rig, first)
     lowest = min(start[b][:3, 3][2] for b in ("DEF-foot.L", "DEF-foot.R", "DEF-toe.L", "DEF-toe.R"))
-    assert abs(lowest) < 0.03, f"feet {lowest * 100:.1f} cm from the floor at the start"
+    # the foot joints stand on the sole, never below the floor
+    assert -0.01 < lowest < 0.06, f"feet {lowest * 100:.1f} cm from the floor at the start"
     # The deforming feet follow the FK feet (the legs' IK/FK switches are at FK).
     assert np.allclose(start["DEF-foot.L"][:3, 3], start["foot_fk.L"][:3, 3], atol=1e-4)
 

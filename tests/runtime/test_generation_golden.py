@@ -5,7 +5,8 @@ values (``data/generation_golden.json``: every candidate's ranking score, the ke
 index, the fronts, sums of the joint positions and the kept motion's last pelvis
 position). The scenes with a front given keep the values recorded on the code before
 the move; those with ``front="auto"`` were recorded again when auto began reading the
-front from the geometry (issue 15, ``core.objects.front``; marked in the file). Bit for bit on the machine that recorded them;
+front from the geometry (issue 15, ``core.objects.front``; marked in the file). The
+feet are not finished here (``finish_feet=False``): the values are the sampler's. Bit for bit on the machine that recorded them;
 the tolerance leaves room for another CPU's float rounding."""
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ def fixed_scenes():
                 action=action, vertices=vertices, faces=np.asarray(obj.faces), num_samples=4, seed=j,
                 start_xy=[None, (2.0, -1.5), None, (-1.0, 2.5), (3.0, 0.5), (0.0, 3.0)][j],
                 facing_deg=[None, None, 30.0, None, None, 200.0][j],
-                front=["auto", "+y", "auto", "-x", "+x", "auto"][j])
+                front=["auto", "+y", "auto", "-x", "+x", "auto"][j], finish_feet=False)
             out.append((f"{action}-{kind}-{j}", request))
     return out
 

@@ -1,0 +1,297 @@
+"""Finishing the feet: soles on the floor, planted feet that stay planted, by leg IK.
+
+A generated motion's legs and root path are predicted separately, so its feet slide
+over the floor, and its soles (not only its toe joints: the body's toe joint is 3 cm
+above its sole) dip through it. This pass, run on every motion the generation path
+returns (``GenerationRequest.finish_feet``) and by the add-on's Clean Up Feet:
+
+1. **Soles.** Each foot's sole is the body template's plantar vertices (fitted to the
+   motion's skeleton), skinned in every frame: its lowest point is the foot's height
+   above the floor (z = 0).
+2. **Planted frames**, per foot, with hysteresis (a sliding foot counts as planted, a
+   foot lifted for one frame does not split a span): a foot becomes planted when its
+   sole is within ``enter_height`` of the floor and its toe's horizontal speed is under
+   ``enter_speed``; it stays planted while under ``exit_height`` and ``exit_speed``.
+3. **Where each foot should be.** Over a planted span the toe holds one place (where the
+   foot ends, for a span that reaches the last frame: the contact the model aimed for;
+   where the character stands, for one that starts the motion; else the span's mean:
+   the smallest leg adjustments) and the sole rests on the floor. The shift is faded in
+   before and out after each span while the foot is in the air. In every frame no sole
+   goes below the floor.
+4. **Legs.** A two-bone IK of thigh and shin (hip fixed, knee kept in its bending plane)
+   moves the ankle by that shift, the foot keeps its world orientation. The pelvis path
+   and every joint above the hips stay as generated, so where the body goes and how it
+   meets the object are unchanged. Where a leg cannot reach (stretched straight), the
+   pelvis is lowered or raised by what is left over, smoothly.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from core.body.skinning import skin
+from core.body.template import DEFAULT_SHAPE, load_body_shape
+from core.motion.motion import Motion
+from core.rotations import quat_from_matrix
+from core.skeleton import JOINT_INDEX, PARENTS, Skeleton
+
+# (hip, knee, ankle, toe) of each leg: left, right.
+LEGS = tuple(tuple(JOINT_INDEX[f"{side}_{j}"] for j in ("hip", "knee", "ankle", "foot"))
+             for side in ("left", "right"))
+KNEE_FORWARD = np.array([0.0, 1.0, 0.0])  # our T-pose faces +Y: a knee bends that way
+SOLE_BAND_M = 0.015      # rest vertices this close to the foot's lowest are its sole
+FOOT_WEIGHT = 0.5        # ... and at least this much skinned to the foot's ankle and toe
+
+
+@dataclass(frozen=True)
+class FootContactConfig:
+    """Planted detection on the sole's height above the floor (m) and the toe's
+    horizontal speed (m/s), span and fade lengths (s)."""
+
+    enter_height: float = 0.03
+    exit_height: float = 0.05
+    # Generated sliding reaches ~1-2 cm/frame (0.3-0.6 m/s); a swinging foot moves at
+    # 2-4 m/s, so a high entry speed still separates the two.
+    enter_speed: float = 0.6
+    exit_speed: float = 0.9
+    min_span_s: float = 0.1
+    fade_s: float = 0.1
+
+
+@dataclass(frozen=True)
+class FinishedFeet:
+    motion: Motion            # the finished motion
+    contacts: np.ndarray      # (F, 2) bool planted frames (left, right)
+    soles_before: np.ndarray  # (F, 2) lowest sole height per foot before, m
+    soles_after: np.ndarray   # (F, 2) ... after
+
+
+@dataclass(frozen=True)
+class SolePoints:
+    """The plantar vertices of each foot at rest: (rest vertices (S, 3), weights (S, 22),
+    rest joints (22, 3)) per foot, left then right."""
+
+    feet: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+@functools.lru_cache(maxsize=16)
+def _sole_points_cached(offsets_bytes: bytes) -> SolePoints:
+    skeleton = Skeleton(np.frombuffer(offsets_bytes, dtype=np.float64).reshape(22, 3).copy())
+    body = load_body_shape(DEFAULT_SHAPE, skeleton)
+    feet = []
+    for _, _, ankle, toe in LEGS:
+        on_foot = body.weights[:, ankle] + body.weights[:, toe] >= FOOT_WEIGHT
+        low = body.vertices[on_foot, 2].min()
+        sole = on_foot & (body.vertices[:, 2] <= low + SOLE_BAND_M)
+        feet.append((body.vertices[sole], body.weights[sole], body.rest_joints))
+    return SolePoints(tuple(feet))
+
+
+def sole_points(skeleton: Skeleton) -> SolePoints:
+    """The sole vertices of the default body fitted to ``skeleton`` (cached)."""
+    return _sole_points_cached(np.ascontiguousarray(skeleton.offsets, dtype=np.float64).tobytes())
+
+
+def sole_heights(local_rotations: np.ndarray, root: np.ndarray, soles: SolePoints) -> np.ndarray:
+    """(F, 22, 3, 3) local rotations, (F, 3) root -> (F, 2) the lowest sole point's height
+    of each foot."""
+    out = []
+    for rest, weights, rest_joints in soles.feet:
+        vertices, _ = skin(rest, weights, rest_joints, local_rotations, root)
+        out.append(vertices[..., 2].amin(-1).numpy())
+    return np.stack(out, axis=-1)
+
+
+def horizontal_speed(points: np.ndarray, fps: float) -> np.ndarray:
+    """(F, 3) positions -> (F,) horizontal speed in m/s (central differences)."""
+    if len(points) < 2:
+        return np.zeros(len(points))
+    return np.linalg.norm(np.gradient(points[:, :2], axis=0), axis=-1) * fps
+
+
+def spans(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(F,) bool -> [(start, stop)] of the runs of True (stop exclusive)."""
+    m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
+    edges = np.flatnonzero(m[1:] != m[:-1])
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def planted_mask(height: np.ndarray, speed: np.ndarray, fps: float,
+                 config: FootContactConfig = FootContactConfig()) -> np.ndarray:
+    """(F,) bool: planted frames of one foot, from its sole height above the floor (F,)
+    and its horizontal speed (F,), with hysteresis and short spans dropped."""
+    planted = np.zeros(len(height), dtype=bool)
+    on = False
+    for t in range(len(height)):
+        if on:
+            on = height[t] < config.exit_height and speed[t] < config.exit_speed
+        else:
+            on = height[t] < config.enter_height and speed[t] < config.enter_speed
+        planted[t] = on
+    min_len = max(1, int(round(config.min_span_s * fps)))
+    for a, b in spans(planted):
+        if b - a < min_len:
+            planted[a:b] = False
+    return planted
+
+
+def _fade(n: int) -> np.ndarray:
+    """(n,) weights falling linearly from nearly 1 to nearly 0 (never reaching either)."""
+    return 1.0 - np.arange(1, n + 1) / (n + 1)
+
+
+def foot_shifts(toes: np.ndarray, soles: np.ndarray, contacts: np.ndarray, fps: float,
+                config: FootContactConfig = FootContactConfig()) -> np.ndarray:
+    """(F, 2, 3) how far each foot must move (see the module docstring, step 3).
+
+    toes: (F, 2, 3) toe joints; soles: (F, 2) sole heights; contacts: (F, 2) planted."""
+    frames = toes.shape[0]
+    shifts = np.zeros((frames, 2, 3))
+    fade = int(round(config.fade_s * fps))
+    for k in range(2):
+        xy = toes[:, k, :2]
+        held = []
+        for a, b in spans(contacts[:, k]):
+            if b == frames:      # reaches the end: pin where the foot ends
+                anchor = xy[-1]
+            elif a == 0:         # starts the motion: pin where the character stands
+                anchor = xy[0]
+            else:                # the mean position: the smallest leg adjustments
+                anchor = xy[a:b].mean(0)
+            span = np.concatenate([anchor - xy[a:b], -soles[a:b, k, None]], axis=1)  # toe still, sole on the floor
+            held.append((a, b, span))
+            n_out = max(0, min(fade, frames - b))
+            shifts[b:b + n_out, k] += _fade(n_out)[:, None] * span[-1]
+            n_in = max(0, min(fade, a))
+            shifts[a - n_in:a, k] += _fade(n_in)[::-1, None] * span[0]
+        for a, b, span in held:  # inside a span its own shift holds, whatever fades overlap it
+            shifts[a:b, k] = span
+        # no sole below the floor, planted or not
+        shifts[:, k, 2] = np.maximum(shifts[:, k, 2], -soles[:, k])
+    return shifts
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _plane_frame(along: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) orthonormal frames with columns (along, normal x along, normal)."""
+    x = _unit(along)
+    z = _unit(normal)
+    return np.stack([x, np.cross(z, x), z], axis=-1)
+
+
+def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np.ndarray,
+                pole_hint: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Bend a leg so its ankle reaches ``target`` (as near as the leg's length allows).
+
+    All inputs (N, 3) world positions; ``pole_hint`` (N, 3) is the knee's forward
+    direction, used only where the leg is straight. The hip stays; the knee stays in the
+    leg's bending plane (turned about the hip-target line only as far as needed).
+    Returns (knee', ankle', R_thigh, R_shin): new positions (N, 3) and the world
+    rotations (N, 3, 3) to apply on top of the thigh's and the shin's.
+    """
+    l1 = np.linalg.norm(knee - hip, axis=-1)
+    l2 = np.linalg.norm(ankle - knee, axis=-1)
+    line = _unit(ankle - hip)
+    pole = (knee - hip) - np.sum((knee - hip) * line, -1, keepdims=True) * line
+    straight = np.linalg.norm(pole, axis=-1) < 1e-4
+    pole[straight] = pole_hint[straight]
+    to_target = target - hip
+    d = np.clip(np.linalg.norm(to_target, axis=-1), np.abs(l1 - l2) + 1e-6, (l1 + l2) * 0.9999)
+    u = _unit(to_target)
+    p = _unit(pole - np.sum(pole * u, -1, keepdims=True) * u)
+    cos_a = np.clip((l1 ** 2 + d ** 2 - l2 ** 2) / (2 * l1 * d), -1.0, 1.0)
+    new_knee = hip + l1[:, None] * (cos_a[:, None] * u + np.sqrt(1 - cos_a ** 2)[:, None] * p)
+    new_ankle = hip + d[:, None] * u
+    old_normal = np.cross(ankle - hip, pole)
+    flat = np.linalg.norm(old_normal, axis=-1) < 1e-9  # the hint lies along the leg too
+    old_normal[flat] = np.cross(line[flat], [1.0, 0.0, 0.0])
+    new_normal = np.cross(u, p)
+    r_thigh = _plane_frame(new_knee - hip, new_normal) @ np.swapaxes(_plane_frame(knee - hip, old_normal), -1, -2)
+    r_shin = _plane_frame(new_ankle - new_knee, new_normal) @ np.swapaxes(
+        _plane_frame(ankle - knee, old_normal), -1, -2)
+    return new_knee, new_ankle, r_thigh, r_shin
+
+
+def _local_from_world(world_rot: np.ndarray) -> np.ndarray:
+    """(F, 22, 3, 3) world rotations -> local (parent^T world)."""
+    local = world_rot.copy()
+    for j in range(1, 22):
+        local[:, j] = np.swapaxes(world_rot[:, PARENTS[j]], -1, -2) @ world_rot[:, j]
+    return local
+
+
+def _smooth_max(x: np.ndarray, width: int) -> np.ndarray:
+    """(F,) -> (F,) a running maximum over ``width`` frames, then a box average: smooth,
+    and nowhere below ``x`` by more than the averaging takes off."""
+    if width <= 1:
+        return x
+    pad = width // 2
+    padded = np.pad(x, pad, mode="edge")
+    m = np.array([padded[i:i + width].max() for i in range(len(x))])
+    padded = np.pad(m, pad, mode="edge")
+    return np.convolve(padded, np.ones(width) / width, mode="valid")[:len(x)]
+
+
+def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig()) -> FinishedFeet:
+    """Soles on the floor and planted feet held still (see the module docstring).
+
+    motion: world frame, floor at z = 0 (any frame rate)."""
+    fps = motion.fps
+    local = motion.rotation_matrices()
+    root = motion.root_translation.copy()
+    soles = sole_points(motion.skeleton)
+    before = sole_heights(local, root, soles)
+    frames = motion.num_frames
+    if frames < 3:
+        return FinishedFeet(motion, np.zeros((frames, 2), dtype=bool), before, before)
+    joints, world_rot = motion.forward_kinematics()
+    contacts = np.stack([planted_mask(before[:, k], horizontal_speed(joints[:, toe], fps), fps, config)
+                         for k, (_, _, _, toe) in enumerate(LEGS)], axis=1)
+    shifts = foot_shifts(joints[:, [leg[3] for leg in LEGS]], before, contacts, fps, config)
+    changed = False
+    for k, (hip, knee, ankle, _) in enumerate(LEGS):
+        f = np.flatnonzero(np.any(np.abs(shifts[:, k]) > 1e-9, axis=-1))
+        if len(f) == 0:
+            continue
+        changed = True
+        pole_hint = np.einsum("fij,j->fi", world_rot[f, knee], KNEE_FORWARD)
+        _, _, r_thigh, r_shin = two_bone_ik(joints[f, hip], joints[f, knee], joints[f, ankle],
+                                            joints[f, ankle] + shifts[f, k], pole_hint)
+        world_rot[f, hip] = r_thigh @ world_rot[f, hip]
+        world_rot[f, knee] = r_shin @ world_rot[f, knee]
+        # world_rot[f, ankle] stays: the foot keeps its orientation
+    if changed:
+        new_local = _local_from_world(world_rot)
+        legs = [j for leg in LEGS for j in leg[:3]]
+        local[:, legs] = new_local[:, legs]
+    after = sole_heights(local, root, soles)
+    # what IK could not do (a leg stretched straight): move the pelvis by the rest
+    below = np.maximum(0.0, -after.min(1))
+    if below.max() > 1e-3:
+        root[:, 2] += _smooth_max(below, max(1, int(round(config.fade_s * fps))) | 1)
+        after = sole_heights(local, root, soles)
+    rotations = quat_from_matrix(local)
+    finished = Motion(rotations, root, motion.skeleton, fps)
+    return FinishedFeet(finished, contacts, before, after)
+
+
+def planted_slide_cm_per_frame(joints: np.ndarray, contacts: np.ndarray, fps: float) -> float:
+    """Mean horizontal slide of the planted toes, centimetres per frame at 30 fps.
+
+    joints: (F, 22, 3); contacts: (F, 2) planted frames (a step counts when the foot is
+    planted on both of its frames)."""
+    joints = np.asarray(joints, dtype=np.float64)
+    total, count = 0.0, 0
+    for k, (_, _, _, toe) in enumerate(LEGS):
+        step = np.linalg.norm(np.diff(joints[:, toe, :2], axis=0), axis=-1)
+        both = contacts[1:, k] & contacts[:-1, k]
+        total += float(step[both].sum())
+        count += int(both.sum())
+    return 100.0 * total / max(1, count) * (fps / 30.0)

@@ -1,0 +1,91 @@
+"""The feet's finishing pass (``core.generate.feet``): soles on the floor, planted feet
+held still by leg IK, the body above the legs as generated."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+import torch
+
+from core.factory.metrics.foot_skate import foot_skating
+from core.generate import GenerationRequest, generate_interaction
+from core.generate.feet import (FootContactConfig, LEGS, finish_feet, planted_mask, planted_slide_cm_per_frame,
+                                sole_heights, sole_points, spans)
+from core.motion.motion import Motion
+from core.objects.library import make_object
+
+UPPER = [0, 3, 6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21]  # pelvis, spine, neck, head, arms
+
+
+@functools.lru_cache(maxsize=2)
+def generated(action: str) -> Motion:
+    """A real generated motion (the shipped weights), not finished."""
+    torch.set_num_threads(1)
+    obj = make_object("chair" if action == "sit" else "box", 3)
+    v = np.asarray(obj.vertices) + [0.4, 2.2, 0.0]
+    res = generate_interaction(GenerationRequest(action, v, obj.faces, start_xy=(0.0, -0.3), num_samples=4, seed=2,
+                                                 finish_feet=False))
+    return res.best_motion
+
+
+def test_planted_detection_has_hysteresis():
+    c = FootContactConfig()
+    height = np.array([0.10, 0.02, 0.02, 0.04, 0.04, 0.02, 0.06, 0.02, 0.04, 0.04])
+    speed = np.full(10, 0.1)
+    mask = planted_mask(height, speed, 30.0, c)
+    # enters at 2 cm, stays through 4 cm, leaves at 6 cm; 4 cm alone does not re-enter
+    assert mask.tolist() == [False, True, True, True, True, True, False, True, True, True]
+    assert spans(mask) == [(1, 6), (7, 10)]
+    assert not planted_mask(height, np.full(10, 2.0), 30.0, c).any()  # a swinging foot near the floor
+
+
+def test_the_sole_is_three_centimetres_below_the_toe_joint_at_rest():
+    m = generated("sit")
+    rest = np.broadcast_to(np.eye(3), (1, 22, 3, 3))
+    root = np.array([[0.0, 0.0, m.skeleton.pelvis_height() + 0.0307]])  # lowest foot joint (toe) 3.07 cm up
+    h = sole_heights(rest, root, sole_points(m.skeleton))
+    np.testing.assert_allclose(h, 0.0, atol=0.005)
+
+
+@pytest.mark.parametrize("action", ["sit", "lift"])
+def test_soles_on_the_floor_and_planted_feet_held(action):
+    m = generated(action)
+    out = finish_feet(m)
+    before, after = m.joints(), out.motion.joints()
+    assert out.contacts.any()
+    # no sole more than 1 mm below the floor, in any frame
+    assert out.soles_after.min() > -0.001, out.soles_after.min()
+    # a planted foot stays within 1 cm over its contact span: its toe still, its sole on the floor
+    for k, (_, _, _, toe) in enumerate(LEGS):
+        for a, b in spans(out.contacts[:, k]):
+            xy = after[a:b, toe, :2]
+            assert np.linalg.norm(xy - xy.mean(0), axis=-1).max() < 0.01, (k, a, b)
+            assert np.abs(out.soles_after[a:b, k]).max() < 0.01 + 1e-9, (k, a, b, out.soles_after[a:b, k])
+    assert planted_slide_cm_per_frame(after, out.contacts, 30) < 0.2 * planted_slide_cm_per_frame(before, out.contacts, 30)
+    assert foot_skating(after) < 0.5 * foot_skating(before) + 1e-3  # the paper's metric (right toe)
+    # the body above the legs and the pelvis path are as generated; bones keep their lengths
+    np.testing.assert_allclose(after[:, UPPER], before[:, UPPER], atol=1e-6)
+    for a, b in ((1, 4), (4, 7), (2, 5), (5, 8), (7, 10), (8, 11)):
+        np.testing.assert_allclose(np.linalg.norm(after[:, b] - after[:, a], axis=-1),
+                                   np.linalg.norm(before[:, b] - before[:, a], axis=-1), atol=1e-9)
+
+
+def test_a_body_sunk_into_the_floor_gets_its_feet_back_on_it():
+    m = generated("sit")
+    sunk = Motion(m.rotations, m.root_translation - [0.0, 0.0, 0.06], m.skeleton, m.fps)
+    out = finish_feet(sunk)
+    assert out.soles_before.min() < -0.05
+    assert out.soles_after.min() > -0.001
+
+
+def test_the_generation_path_finishes_by_default():
+    obj = make_object("stool_low_square", 1)
+    v = np.asarray(obj.vertices) + [0.0, 2.0, 0.0]
+    req = GenerationRequest("sit", v, obj.faces, start_xy=(0.0, -0.2), num_samples=2, seed=1, steps=4)
+    finished = generate_interaction(req)
+    raw = generate_interaction(GenerationRequest(**{**req.__dict__, "finish_feet": False}))
+    assert finished.best == raw.best and np.array_equal(finished.scores, raw.scores)
+    for a, b in zip(finished.motions, raw.motions):
+        np.testing.assert_allclose(a.joints(), finish_feet(b).motion.joints())
