@@ -39,6 +39,7 @@ def test_generate_and_the_evaluation_give_the_same_candidates(real_generator, ac
     rig.location = (1.2, -2.6, 0.0)
     rig.rotation_euler = (0.0, 0.0, math.radians(25.0))
     obj, _ = add_chair((0.0, 0.0, 0.0), 0.0, kind=kind)   # the object's canonical frame is the world
+    bpy.context.view_layer.update()
     s = bpy.context.scene.nifty
     s.target, s.character, s.object_front = obj, rig, "AUTO"
     s.candidates, s.steps, s.seed = 3, 3, seed
@@ -46,6 +47,7 @@ def test_generate_and_the_evaluation_give_the_same_candidates(real_generator, ac
     generate.run()
     addon = generate.result
     inputs = generate.inputs
+    assert np.allclose(inputs.start_xy, (1.2, -2.6), atol=0.05)  # where the character stands
 
     # the evaluation's scene for the same placement: the person's canonical frame at the
     # character's start, the object where it stands, the default start pose of its skeleton

@@ -1,0 +1,341 @@
+"""Measure what the animator gets: motions keyed onto the default NIFTY character through
+the add-on (bpy wheel, headless), scored on the skinned character as Blender evaluates it.
+
+    python tools/eval_keyed.py [--scenes 30] [--actions sit lift] [--fps 30] [--cmu 12]
+                               [--generalisation] [--no-cleanup] [--json OUT.json]
+
+Scenes: the evaluation's library scenes (``core.factory.evaluation.scenes``, the object's
+canonical frame as the world, the character where the scene's person starts, facing its
+way; ``--front auto`` as the add-on's default), or with ``--generalisation`` seats and boxes
+built here whose proportions the library does not draw. Each scene: Generate (10
+candidates, the product's generator, the weights' defaults), the best candidate keyed
+with Clean Up Feet (unless ``--no-cleanup``), then per frame the character's evaluated
+mesh and bones.
+
+Columns (per action; means over the motions unless said):
+  below1cm  % of motions with any vertex more than 1 cm below the floor in any frame
+  low_cm    the lowest vertex over all frames and motions, cm
+  plant_cm  the largest |sole height| over the frames a foot is planted (95th pct), cm
+  skate     the paper's foot skating (right toe joint), cm/frame at 30 fps
+  sole_sk   the same formula with the foot's lowest vertex as its height (the toe joint
+            stands 3 cm over the sole, so the paper's weight never fires on a flat foot)
+  d2o<=2cm  % of motions whose last-frame body is within 2 cm of the object
+  pen<=2cm  % of the reaching motions whose body is never more than 2 cm inside the object
+            before the last second (every 3rd frame)
+  seat_cm   sit: the pelvis joint's height over the seat top in the last frame (median,
+            [5th, 95th]); real seated CMU anchors over their fitted seats beside it
+  front     % of scenes whose chosen front is the object's true one (kinds with a front)
+
+``--cmu N``: N real clips each of walking, sitting down and picking up (../shared/mocap/cmu)
+sent through the same keying path onto the same character: the yardstick.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+FRONT_KINDS = {"chair", "armchair", "bench", "table", "box", "suitcase", "sofa", "tall_back_chair",
+               "bar_stool_with_back", "garden_bench_with_back", "deep_armchair", "wide_crate", "flat_parcel"}
+
+
+def _setup(fps: int):
+    import bpy
+
+    import nifty_blender
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    nifty_blender.register()
+    scene = bpy.context.scene
+    scene.render.fps, scene.render.fps_base = fps, 1.0
+    return bpy
+
+
+def _character(bpy):
+    bpy.ops.nifty.add_character()
+    rig = bpy.context.object
+    body = [c for c in rig.children if c.type == "MESH"][0]
+    return rig, body
+
+
+def _mesh_object(bpy, name, vertices, faces):
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(np.asarray(vertices).tolist(), [], np.asarray(faces).tolist())
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def _foot_vertex_sets(body):
+    """Indices of the body's vertices skinned mostly to each foot (ankle + toe groups)."""
+    groups = {g.index: g.name for g in body.vertex_groups}
+    weight = {side: np.zeros(len(body.data.vertices)) for side in ("left", "right")}
+    for v in body.data.vertices:
+        for g in v.groups:
+            name = groups[g.group]
+            for side in ("left", "right"):
+                if name in (f"{side}_ankle", f"{side}_foot"):
+                    weight[side][v.index] += g.weight
+    return [np.flatnonzero(weight[s] >= 0.5) for s in ("left", "right")]
+
+
+def _read_frames(bpy, rig, body, first, last):
+    """(F, V, 3) evaluated body vertices and {bone: (F, 3)} heads, world."""
+    scene = bpy.context.scene
+    verts, heads = [], {b: [] for b in ("pelvis", "right_foot", "left_foot")}
+    for f in range(first, last + 1):
+        scene.frame_set(f)
+        dg = bpy.context.evaluated_depsgraph_get()
+        ev = body.evaluated_get(dg)
+        m = ev.to_mesh()
+        v = np.empty(len(m.vertices) * 3)
+        m.vertices.foreach_get("co", v)
+        ev.to_mesh_clear()
+        w = np.array(body.matrix_world)
+        verts.append(v.reshape(-1, 3) @ w[:3, :3].T + w[:3, 3])
+        rw = np.array(rig.matrix_world)
+        for b in heads:
+            heads[b].append(rw[:3, :3] @ np.array(rig.pose.bones[b].head) + rw[:3, 3])
+    return np.array(verts), {b: np.array(h) for b, h in heads.items()}
+
+
+def _floor_and_feet(verts, heads, feet, fps):
+    from core.factory.metrics.foot_skate import foot_skating, skate_weights
+    from core.generate.feet import horizontal_speed, planted_mask
+
+    lowest = verts[:, :, 2].min(1)
+    soles = np.stack([verts[:, idx, 2].min(1) for idx in feet], axis=1)  # (F, 2)
+    planted = []
+    for k, side in enumerate(("left", "right")):
+        mask = planted_mask(soles[:, k], horizontal_speed(heads[f"{side}_foot"], fps), fps)
+        planted += list(np.abs(soles[mask, k]))
+    toe = heads["right_foot"]
+    joints = np.zeros((len(toe), 22, 3))
+    joints[:, 11] = toe
+    step = np.linalg.norm(np.diff(toe[:, :2], axis=0), axis=-1)
+    h = 0.5 * (soles[1:, 1] + soles[:-1, 1])
+    sole_skate = 100.0 * float(np.mean(skate_weights(h) * step)) * (fps / 30.0) if len(step) else 0.0
+    return {"below_1cm": bool((lowest < -0.01).any()), "lowest_m": float(lowest.min()),
+            "planted_sole_m": float(np.percentile(planted, 95)) if planted else 0.0,
+            "skate": float(foot_skating(joints, fps)), "sole_skate": sole_skate}
+
+
+def _contact(verts, vertices, faces, fps, action):
+    from core.geometry.mesh_distance import MeshQuery
+
+    q = MeshQuery(np.asarray(vertices, np.float64), np.asarray(faces))
+    d2o = float(q.unsigned_distance(verts[-1]).min())
+    approach = range(0, max(1, len(verts) - int(fps)), 3)
+    depth = 0.0
+    if d2o <= 0.02:
+        depth = max(float(max(0.0, -q.signed_distance(verts[f]).min())) for f in approach)
+    return {"d2o_m": d2o, "reached": d2o <= 0.02, "approach_depth_m": depth}
+
+
+def _generalisation_scenes(action, count, seed, start_state, offsets):
+    """Objects of the library's kinds with proportions outside its draws, 1-5 m in front."""
+    import sys as _sys
+
+    _sys.path.insert(0, str(REPO / "tests" / "runtime"))
+    from core.factory.data.standin import Box, box_mesh
+    from core.factory.evaluation.scenes import TestScene, _yaw
+    from test_front import GENERALISATION
+
+    extra_lift = {"wide_crate": [Box((0, 0, 0.2), (0.9, 0.5, 0.4))], "flat_parcel": [Box((0, 0, 0.06), (0.6, 0.4, 0.12))],
+                  "tall_box": [Box((0, 0, 0.4), (0.3, 0.3, 0.8))]}
+    shapes = GENERALISATION if action == "sit" else extra_lift
+    rng = np.random.default_rng(40_000 + seed)
+    names = sorted(shapes)
+    out = []
+    for s in range(count):
+        name = names[s % len(names)]
+        v, f = box_mesh(shapes[name])
+        v = v - [0.0, 0.0, v[:, 2].min()]
+        lo, hi = v.min(0), v.max(0)
+        v = v - [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0]
+        distance = rng.uniform(1.5, 4.0)
+        bearing = math.radians(rng.uniform(-45.0, 45.0))
+        where = np.array([-math.sin(bearing), math.cos(bearing)]) * distance
+        pose = _yaw(math.atan2(where[0], -where[1]) + math.radians(rng.uniform(-60.0, 60.0)))
+        pose[:2, 3] = where
+        out.append(TestScene(v, f, pose, start_state, offsets, name, f"generalisation:{name}"))
+    return out
+
+
+def _seat_height(scene):
+    from core.objects.library import make_object
+
+    if not scene.source.startswith("library:"):
+        return None
+    _, kind, seed = scene.source.split(":")
+    seat = make_object(kind, int(seed)).seat
+    return None if seat is None else float(seat.height)
+
+
+def run_scenes(bpy, action, scenes, fps, cleanup, log):
+    from core.generate.feet import finish_feet  # noqa: F401  (the add-on's Clean Up Feet)
+    from nifty_blender import job as job_mod
+
+    rows = []
+    for i, scene in enumerate(scenes):
+        for o in list(bpy.data.objects):
+            bpy.data.objects.remove(o, do_unlink=True)
+        rig, body = _character(bpy)
+        feet = _foot_vertex_sets(body)
+        person = np.linalg.inv(scene.object_pose)   # the person's canonical frame in the object's
+        rig.location = (float(person[0, 3]), float(person[1, 3]), 0.0)
+        rig.rotation_euler = (0.0, 0.0, math.atan2(person[1, 0], person[0, 0]))
+        obj = _mesh_object(bpy, scene.kind, scene.vertices, scene.faces)
+        bpy.context.view_layer.update()  # the character's new place, as Generate reads it
+        s = bpy.context.scene.nifty
+        s.target, s.character, s.object_front = obj, rig, "AUTO"
+        s.candidates, s.seed, s.clean_up_feet = 10, i, cleanup
+        t0 = time.perf_counter()
+        job = job_mod.new_job(bpy.context, action, generator=job_mod.nifty_steps)
+        job.run()
+        job.apply(bpy.context)
+        seconds = time.perf_counter() - t0
+        first, last = (int(x) for x in rig.animation_data.action.frame_range)
+        verts, heads = _read_frames(bpy, rig, body, first, last)
+        row = {"kind": scene.kind, "seconds": seconds, **_floor_and_feet(verts, heads, feet, fps),
+               **_contact(verts, scene.vertices, scene.faces, fps, action)}
+        front = job.result.world_from_objects[job.result.best][:2, 1]
+        row["front_right"] = bool(front @ [0.0, 1.0] > math.cos(math.radians(10)))
+        seat = _seat_height(scene) if action == "sit" else None
+        if seat is not None:
+            row["pelvis_over_seat_m"] = float(heads["pelvis"][-1, 2] - seat)
+        rows.append(row)
+        if log:
+            log(f"  {action} {i + 1}/{len(scenes)} {scene.kind}: low {row['lowest_m'] * 100:.1f} cm, "
+                f"d2o {row['d2o_m'] * 100:.1f} cm, {seconds:.1f} s")
+    return rows
+
+
+def run_cmu(bpy, per_category, fps, cleanup, log):
+    """Real clips through the same keying path (apply_motion) onto the same character."""
+    from core.factory.mocap.cached_set import default_mocap_dir, load_mocap_dataset
+    from core.motion.canonical import canonicalize
+    from nifty_blender.apply import apply_motion
+
+    folder = default_mocap_dir()
+    if folder is None:
+        return {}
+    dataset = load_mocap_dataset(folder)
+    out = {}
+    for category in ("locomotion", "sit", "lift"):
+        rows = []
+        for clip in dataset.by_category(category)[:per_category]:
+            m = clip.motion
+            if m.num_frames < 60:
+                continue
+            m, _ = canonicalize(m.slice(0, min(150, m.num_frames)), 0)
+            for o in list(bpy.data.objects):
+                bpy.data.objects.remove(o, do_unlink=True)
+            rig, body = _character(bpy)
+            feet = _foot_vertex_sets(body)
+            apply_motion(bpy.context, rig, m, f"CMU {clip.info.clip}", 1, clean_up_feet=cleanup)
+            first, last = (int(x) for x in rig.animation_data.action.frame_range)
+            verts, heads = _read_frames(bpy, rig, body, first, last)
+            rows.append({"clip": clip.info.clip, **_floor_and_feet(verts, heads, feet, fps)})
+        out[category] = rows
+        if log:
+            log(f"  cmu {category}: {len(rows)} clips")
+    return out
+
+
+def summarize(rows):
+    if not rows:
+        return {}
+    s = {"n": len(rows),
+         "pct_below_1cm": 100.0 * np.mean([r["below_1cm"] for r in rows]),
+         "lowest_cm": 100.0 * min(r["lowest_m"] for r in rows),
+         "planted_sole_cm_p95": 100.0 * float(np.percentile([r["planted_sole_m"] for r in rows], 95)),
+         "skate": float(np.mean([r["skate"] for r in rows])),
+         "sole_skate": float(np.mean([r["sole_skate"] for r in rows]))}
+    if "d2o_m" in rows[0]:
+        reached = [r for r in rows if r["reached"]]
+        s["pct_d2o_2cm"] = 100.0 * len(reached) / len(rows)
+        s["pct_pen_2cm"] = 100.0 * np.mean([r["approach_depth_m"] <= 0.02 for r in reached]) if reached else None
+        fronted = [r for r in rows if r["kind"] in FRONT_KINDS]
+        s["pct_front_right"] = 100.0 * np.mean([r["front_right"] for r in fronted]) if fronted else None
+        s["seconds"] = float(np.mean([r["seconds"] for r in rows]))
+    seats = [r["pelvis_over_seat_m"] for r in rows if "pelvis_over_seat_m" in r]
+    if seats:
+        s["pelvis_over_seat_cm"] = [round(100 * float(np.percentile(seats, q)), 1) for q in (5, 50, 95)]
+    return s
+
+
+def anchor_seat_range():
+    """Pelvis joint over the fitted seat top of the real seated CMU anchors, cm (5/50/95 pct)."""
+    from core.factory.anchors.anchor import anchors_from_list
+    from core.factory.mocap.cached_set import default_mocap_dir, load_mocap_dataset
+
+    folder = default_mocap_dir()
+    if folder is None:
+        return None
+    anchors = anchors_from_list(load_mocap_dataset(folder), action="sit", mirror=False)
+    over = []
+    for a in anchors:
+        if "seat_height" in a.object.params:
+            from core.skeleton import forward_kinematics
+
+            import torch
+
+            j, _ = forward_kinematics(torch.from_numpy(a.rotations), torch.from_numpy(a.root), a.offsets)
+            over.append(float(j[0, 2]) - float(a.object.params["seat_height"]))
+    return [round(100 * float(np.percentile(over, q)), 1) for q in (5, 50, 95)] if over else None
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--scenes", type=int, default=30)
+    p.add_argument("--actions", nargs="+", default=["sit", "lift"], choices=("sit", "lift"))
+    p.add_argument("--fps", type=int, default=30)
+    p.add_argument("--cmu", type=int, default=0, help="real clips per category through the same keying path")
+    p.add_argument("--generalisation", action="store_true", help="seats and boxes outside the library's draws")
+    p.add_argument("--no-cleanup", action="store_true", help="key without Clean Up Feet")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--json", type=Path, default=None)
+    args = p.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(args.threads)
+    bpy = _setup(args.fps)
+    from core.factory.evaluation.scenes import scenes_from_library
+    from core.generate import load_models
+    from core.skeleton import Skeleton
+
+    log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
+    report = {"fps": args.fps, "cleanup": not args.no_cleanup, "scenes": {}, "cmu": {}}
+    for action in args.actions:
+        skeleton = Skeleton.template()
+        start = load_models(action).start_pose.state(skeleton).numpy()
+        if args.generalisation:
+            scenes = _generalisation_scenes(action, args.scenes, 0, start, skeleton.offsets)
+        else:
+            scenes = scenes_from_library(action, args.scenes, start, skeleton.offsets, 0)
+        rows = run_scenes(bpy, action, scenes, args.fps, not args.no_cleanup, log)
+        report["scenes"][action] = {"summary": summarize(rows), "rows": rows}
+    if args.cmu:
+        for category, rows in run_cmu(bpy, args.cmu, args.fps, not args.no_cleanup, log).items():
+            report["cmu"][category] = {"summary": summarize(rows), "rows": rows}
+        report["anchor_pelvis_over_seat_cm"] = anchor_seat_range()
+    print(json.dumps({k: ({a: v["summary"] for a, v in report[k].items()} if k in ("scenes", "cmu") else report[k])
+                      for k in report}, indent=1))
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=1))
+    import os
+
+    sys.stdout.flush()
+    os._exit(0)  # bpy 4.5 can hang in its exit handlers after scene work
+
+
+if __name__ == "__main__":
+    sys.exit(main())
