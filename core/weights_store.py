@@ -116,3 +116,22 @@ def load_state(module: torch.nn.Module, state: dict, directory, name: str) -> No
     except (RuntimeError, KeyError) as exc:
         raise WeightsError(f"weights {name} in {directory} do not fit their config: {exc}") from exc
     module.requires_grad_(False)
+
+
+def load_module(directory: str | os.PathLike, name: str, component: str, what: str, build) -> torch.nn.Module:
+    """Read component ``name`` (its hash checked), check it is a ``component``, rebuild it
+    with ``build(config dict)`` and load its weights; frozen, in eval mode. ``what``
+    names the component in messages ("a denoiser")."""
+    return build_module(*read_component(directory, name), directory, name, component, what, build)
+
+
+def build_module(meta: dict, state: dict, directory, name: str, component: str, what: str, build) -> torch.nn.Module:
+    """``load_module`` on a component already read (``read_component``)."""
+    if meta.get("component") != component:
+        raise WeightsError(f"{name} in {directory} is a {meta.get('component')!r}, not {what}")
+    try:
+        module = build(meta["config"])
+    except (TypeError, ValueError, KeyError) as exc:
+        raise WeightsError(f"the config of {name} in {directory} is not the config of {what}: {exc}") from exc
+    load_state(module, state, directory, name)
+    return module.eval()

@@ -35,19 +35,10 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 
-
-def _load_bigbox():
-    """tests/addon/addon_bigbox.py (the big box and the memory figures, shared with the tests)."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("addon_bigbox", REPO / "tests" / "addon" / "addon_bigbox.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # (dataclasses look their module up)
-    spec.loader.exec_module(module)
-    return module
+from test_support import load_test_helper  # noqa: E402
 
 
-_bigbox = _load_bigbox()
+_bigbox = load_test_helper("addon_bigbox")  # the big box and the memory figures, shared with the tests
 add_big_box, peak_rss_mb, reset_peak_rss, rss_mb = (_bigbox.add_big_box, _bigbox.peak_rss_mb,
                                                      _bigbox.reset_peak_rss, _bigbox.rss_mb)
 

@@ -49,14 +49,10 @@ class CheckFailed(AssertionError):
 
 
 def _standin():
-    """tests/addon/addon_standin.py, loaded by path (the stand-in generator lives with the tests)."""
-    import importlib.util
+    """tests/addon/addon_standin.py (the stand-in generator lives with the tests)."""
+    from test_support import load_test_helper
 
-    spec = importlib.util.spec_from_file_location("addon_standin", REPO / "tests" / "addon" / "addon_standin.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # (dataclasses look their module up)
-    spec.loader.exec_module(module)
-    return module
+    return load_test_helper("addon_standin")
 
 
 def check(cond, what: str, checks: list) -> None:

@@ -41,20 +41,12 @@ sys.path.insert(0, str(REPO / "tools"))
 
 
 # ---------------------------------------------------------------------------------------
+from test_support import load_test_helper  # noqa: E402
+
 # The recording layout: tests/addon/panel_recording.py (shared with tests/addon/test_panel_picture.py)
 
 
-def _load_recording():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("panel_recording", REPO / "tests" / "addon" / "panel_recording.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # (dataclasses look their module up)
-    spec.loader.exec_module(module)
-    return module
-
-
-_recording = _load_recording()
+_recording = load_test_helper("panel_recording")
 Widget, RecordingLayout, PanelRecord = _recording.Widget, _recording.RecordingLayout, _recording.PanelRecord
 record_panels, iter_widgets, texts = _recording.record_panels, _recording.iter_widgets, _recording.texts
 

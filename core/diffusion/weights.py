@@ -14,7 +14,7 @@ from dataclasses import asdict
 from core.diffusion.denoiser import Denoiser, DenoiserConfig
 from core.diffusion.schedule import NoiseSchedule
 from core.errors import WeightsError
-from core.weights_store import load_state, read_component, read_metadata, save_component
+from core.weights_store import load_module, read_metadata, save_component
 
 
 def save_denoiser(directory: str | os.PathLike, model: Denoiser, schedule: NoiseSchedule, name: str = "denoiser"):
@@ -25,15 +25,7 @@ def save_denoiser(directory: str | os.PathLike, model: Denoiser, schedule: Noise
 
 
 def load_denoiser(directory: str | os.PathLike, name: str = "denoiser") -> Denoiser:
-    meta, state = read_component(directory, name)
-    if meta.get("component") != "denoiser":
-        raise WeightsError(f"{name} in {directory} is a {meta.get('component')!r}, not a denoiser")
-    try:
-        model = Denoiser(DenoiserConfig(**meta["config"]))
-    except (TypeError, ValueError) as exc:
-        raise WeightsError(f"the config of {name} in {directory} is not a denoiser config: {exc}") from exc
-    load_state(model, state, directory, name)
-    return model.eval()
+    return load_module(directory, name, "denoiser", "a denoiser", lambda config: Denoiser(DenoiserConfig(**config)))
 
 
 def load_schedule(directory: str | os.PathLike, name: str = "denoiser") -> NoiseSchedule:

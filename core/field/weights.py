@@ -6,7 +6,7 @@ import os
 
 from core.errors import WeightsError
 from core.field.model import FieldConfig, InteractionField, NearestAnchorField
-from core.weights_store import load_state, read_component
+from core.weights_store import build_module, read_component
 
 
 def load_field(directory: str | os.PathLike, name: str = "field"):
@@ -15,11 +15,5 @@ def load_field(directory: str | os.PathLike, name: str = "field"):
         if "anchors" not in state:
             raise WeightsError(f"{name} in {directory} has no anchors")
         return NearestAnchorField(state["anchors"]).eval()
-    if meta.get("component") != "field":
-        raise WeightsError(f"{name} in {directory} is a {meta.get('component')!r}, not an interaction field")
-    try:
-        field = InteractionField(FieldConfig(**meta["config"]))
-    except (TypeError, ValueError) as exc:
-        raise WeightsError(f"the config of {name} in {directory} is not a field config: {exc}") from exc
-    load_state(field, state, directory, name)
-    return field.eval()
+    return build_module(meta, state, directory, name, "field", "an interaction field",
+                        lambda config: InteractionField(FieldConfig(**config)))
