@@ -12,7 +12,8 @@ With the ``bpy`` module::
 ``--target`` may be given several times (or as a comma-separated list): each target gets
 its own Action (and BVH file, suffixed with the target's name when there are several).
 Exit status: 0 on success, 1 when a generation fails (the message says why), 2 for bad
-arguments.
+arguments (a value outside what the panel accepts is refused with the allowed range, never
+clamped; output folders must exist and be writable).
 """
 
 from __future__ import annotations
@@ -75,11 +76,43 @@ class BatchError(Exception):
     pass
 
 
+class BatchUsageError(BatchError):
+    """An argument outside what the add-on accepts (exit 2, like argparse's errors)."""
+
+
+def _check_setting(settings, name: str, value, flag: str) -> None:
+    """Refuse, with the allowed range, a value the panel's property would clamp or that is
+    not a finite number (the property's own hard limits decide)."""
+    import math
+
+    prop = settings.bl_rna.properties[name]
+    if prop.type in ("INT", "FLOAT"):
+        if isinstance(value, float) and not math.isfinite(value):
+            raise BatchUsageError(f"{flag} must be a finite number, got {value}")
+        lo, hi = prop.hard_min, prop.hard_max
+        if not lo <= value <= hi:
+            raise BatchUsageError(f"{flag} {value:g} is outside the allowed {lo:g}..{hi:g}")
+
+
+def _check_output(flag: str, path: str | None) -> None:
+    if not path:
+        return
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise BatchUsageError(f"{flag} {path} is a folder: name a file")
+    if not os.path.isdir(folder):
+        raise BatchUsageError(f"{flag} {path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise BatchUsageError(f"{flag} {path}: the folder {folder} is not writable")
+
+
 def run(args, generator=None) -> list[str]:
     """Open, generate, key, save. ``generator``: the generator of the jobs (None: the
     registered runtime's, i.e. the product's; tests pass their stand-in)."""
     import bpy
 
+    _check_output("--out", args.out)
+    _check_output("--bvh", args.bvh)
     if args.blend:
         if not os.path.isfile(args.blend):
             raise BatchError(f"no such .blend file: {args.blend}")
@@ -98,6 +131,7 @@ def run(args, generator=None) -> list[str]:
                         ("guidance", args.guidance), ("cfg", args.cfg), ("duration", args.duration),
                         ("object_front", args.front)):
         if value is not None:
+            _check_setting(settings, name, value, "--" + {"candidates": "samples", "object_front": "front"}.get(name, name))
             setattr(settings, name, value)
     settings.push_to_nla = bool(args.nla)
     if args.frame is not None:
@@ -156,8 +190,17 @@ def main(argv: list[str] | None = None, generator=None) -> int:
         return int(exc.code or 0)
     try:
         run(args, generator)
+    except BatchUsageError as exc:
+        print(f"nifty batch: error: {exc}", file=sys.stderr, flush=True)
+        return 2
     except BatchError as exc:
         print(f"nifty batch: error: {exc}", file=sys.stderr, flush=True)
+        return 1
+    except Exception as exc:  # noqa: BLE001 -- never let an exception reach bpy's exit (it crashed there)
+        import traceback
+
+        traceback.print_exc()
+        print(f"nifty batch: error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
         return 1
     return 0
 

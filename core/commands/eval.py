@@ -45,13 +45,15 @@ def add_parser(sub) -> None:
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
+    from core.generate.limits import CFG_RANGE, GUIDANCE_RANGE, MAX_SAMPLES, MAX_SEED, MAX_STEPS, float_in, int_in
+
     p.add_argument("--action", choices=("sit", "lift"), required=True)
-    p.add_argument("--scenes", type=int, default=100)
-    p.add_argument("--samples", type=int, default=10)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=None)
-    p.add_argument("--guidance", type=float, default=None)
-    p.add_argument("--cfg", type=float, default=None)
+    p.add_argument("--scenes", type=int_in(1, 100_000), default=100)
+    p.add_argument("--samples", type=int_in(1, MAX_SAMPLES), default=10)
+    p.add_argument("--seed", type=int_in(0, MAX_SEED // 2), default=0)
+    p.add_argument("--steps", type=int_in(1, MAX_STEPS), default=None)
+    p.add_argument("--guidance", type=float_in(*GUIDANCE_RANGE), default=None)
+    p.add_argument("--cfg", type=float_in(*CFG_RANGE), default=None)
     p.add_argument("--gradient", choices=("x0", "input"), default=None,
                    help="guidance gradient: x0 (cheap) or input (the paper); default: the weights' defaults.json")
     p.add_argument("--iterations", type=int, default=None, help="guidance steps per sampler step (x0 mode)")

@@ -15,7 +15,7 @@ front each candidate assumed.
 from __future__ import annotations
 
 import argparse
-import sys
+import os
 import time
 from pathlib import Path
 
@@ -29,22 +29,48 @@ def add_parser(sub) -> None:
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
+    from core.generate.limits import (CFG_RANGE, GUIDANCE_RANGE, MAX_SAMPLES, MAX_SEED, MAX_STEPS, finite_float,
+                                      float_in, int_in)
+
     p.add_argument("--action", choices=("sit", "lift"), required=True)
     p.add_argument("--mesh", type=Path, required=True, help="object mesh (.obj/.ply/.stl/...), metres, Z up")
-    p.add_argument("--samples", type=int, default=10)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=None, help="DDIM steps (default: the model's)")
+    p.add_argument("--samples", type=int_in(1, MAX_SAMPLES), default=10, help=f"candidates, 1..{MAX_SAMPLES}")
+    p.add_argument("--seed", type=int_in(0, MAX_SEED), default=0)
+    p.add_argument("--steps", type=int_in(1, MAX_STEPS), default=None,
+                   help=f"DDIM steps, 1..{MAX_STEPS} (default: the model's)")
     p.add_argument("--ancestral", action="store_true", help="the paper's 1000 ancestral DDPM steps")
-    p.add_argument("--guidance", type=float, default=None, help="interaction-field guidance strength alpha (0: off)")
+    p.add_argument("--guidance", type=float_in(*GUIDANCE_RANGE), default=None,
+                   help=f"interaction-field guidance strength alpha, {GUIDANCE_RANGE[0]:g}..{GUIDANCE_RANGE[1]:g} (0: off)")
     p.add_argument("--gradient", choices=("x0", "input"), default="x0",
                    help="guidance gradient on the clean estimate (cheap) or through the denoiser (paper)")
-    p.add_argument("--cfg", type=float, default=None, help="classifier-free guidance scale")
-    p.add_argument("--start", type=float, nargs=2, metavar=("X", "Y"), default=None)
-    p.add_argument("--facing", type=float, default=None, metavar="DEG", help="0 = facing +Y, 90 = facing -X")
+    p.add_argument("--cfg", type=float_in(*CFG_RANGE), default=None,
+                   help=f"classifier-free guidance scale, {CFG_RANGE[0]:g}..{CFG_RANGE[1]:g} (1: off)")
+    p.add_argument("--start", type=finite_float, nargs=2, metavar=("X", "Y"), default=None)
+    p.add_argument("--facing", type=finite_float, default=None, metavar="DEG", help="0 = facing +Y, 90 = facing -X")
     p.add_argument("--front", default="auto", choices=("auto", "+x", "-x", "+y", "-y"))
     p.add_argument("--weights", type=Path, default=None, help="weights folder (default: core/weights/<action>)")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--bvh", type=Path, default=None)
+    p.set_defaults(usage_error=p.error)
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Before any work: every output's folder exists and is writable, and no output
+    is an input (``--out`` equal to ``--mesh`` would overwrite the user's mesh)."""
+    outs = [("--out", args.out)] + ([("--bvh", args.bvh)] if args.bvh is not None else [])
+    mesh = args.mesh.resolve()
+    for flag, path in outs:
+        folder = path.resolve().parent
+        if path.resolve() == mesh:
+            args.usage_error(f"{flag} {path} is the input mesh: writing there would overwrite it; name another file")
+        if path.is_dir():
+            args.usage_error(f"{flag} {path} is a folder: name a file")
+        if not folder.is_dir():
+            args.usage_error(f"{flag} {path}: the folder {folder} does not exist")
+        if not os.access(folder, os.W_OK):
+            args.usage_error(f"{flag} {path}: the folder {folder} is not writable")
+    if args.bvh is not None and args.bvh.resolve() == args.out.resolve():
+        args.usage_error("--bvh and --out name the same file")
 
 
 def load_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -58,13 +84,17 @@ def load_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
         mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many kinds
         raise MeshError(f"cannot read mesh {path}: {exc}") from exc
-    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), dtype=np.int64)
+    if faces.ndim != 2 or len(faces) == 0:
+        raise MeshError(f"the mesh file {path} holds no triangles: is it a mesh (.obj, .ply, .stl, .glb, ...)?")
+    return np.asarray(mesh.vertices, dtype=np.float64), faces
 
 
 def _run(args: argparse.Namespace) -> int:
     from core.generate import GenerationRequest, generate_interaction
     from core.motion.motion import save_motion_npz
 
+    check_outputs(args)
     vertices, faces = load_mesh(args.mesh)
     request = GenerationRequest(
         action=args.action, vertices=vertices, faces=faces,

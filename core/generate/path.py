@@ -24,6 +24,7 @@ from core.diffusion.cfg import ClassifierFreeGuidance
 from core.diffusion.sampler import SamplerStep, run_to_end, sample_guided_steps
 from core.diffusion.schedule import SamplingPlan
 from core.generate.feet import finish_feet
+from core.generate.limits import check_request
 from core.generate.models import InteractionModels, load_models
 from core.generate.request import GenerationRequest, GenerationResult
 from core.generate.scene import prepare_scene
@@ -44,6 +45,7 @@ def generate_interaction_steps(
     """The stepping form: yields after every sampler step, returns the result.
     ``models``: default the request's weights folder (cached); the evaluation passes
     variants (another field, other settings) of the same weights."""
+    check_request(request)  # before loading anything: the settings' ranges, the action
     models = models or load_models(request.action, request.weights_dir)
     scene = prepare_scene(request, models)
     settings = models.settings.overridden_by(request)

@@ -11,6 +11,7 @@ import torch
 
 from core.diffusion.conditions import Conditions
 from core.errors import InputError, MeshError
+from core.generate.limits import check_request
 from core.generate.models import InteractionModels
 from core.generate.request import FRONTS, MAX_OBJECT_M, MAX_START_DISTANCE_M, MIN_OBJECT_M, GenerationRequest
 from core.motion.canonical import FloorTransform
@@ -98,6 +99,7 @@ def _skeleton(request: GenerationRequest) -> Skeleton:
 
 
 def prepare_scene(request: GenerationRequest, models: InteractionModels) -> PreparedScene:
+    check_request(request)
     vertices = np.asarray(request.vertices, dtype=np.float64)
     faces = np.asarray(request.faces, dtype=np.int64)
     check_mesh(vertices, faces)

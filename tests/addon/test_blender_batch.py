@@ -117,3 +117,28 @@ def test_batch_script_run_the_way_blender_p_runs_it(scene_file, tmp_path):
                        timeout=240)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "keyed 'NIFTY Sit Chair'" in r.stdout and out.is_file()
+
+
+BATCH_REFUSALS = [
+    (["--samples", "100"], "--samples 100 is outside the allowed 1..32"),
+    (["--samples", "0"], "--samples 0 is outside the allowed 1..32"),
+    (["--seed", "-1"], "--seed -1 is outside the allowed"),
+    (["--steps", "0"], "--steps 0 is outside the allowed 1..1000"),
+    (["--guidance", "-1"], "--guidance -1 is outside the allowed"),
+    (["--guidance", "nan"], "--guidance must be a finite number"),
+    (["--cfg", "-50"], "--cfg -50 is outside the allowed"),
+    (["--duration", "nan"], "--duration must be a finite number"),
+    (["--bvh", "/nonexistent_folder_nifty/out.bvh"], "does not exist"),
+    (["--out", "/nonexistent_folder_nifty/out.blend"], "does not exist"),
+]
+
+
+@pytest.mark.parametrize("extra, message", BATCH_REFUSALS, ids=[" ".join(e) for e, _ in BATCH_REFUSALS])
+def test_batch_refuses_out_of_range_values_and_never_clamps(scene_file, tmp_path, extra, message):
+    """A value the panel would clamp is refused with the allowed range (exit 2), before any
+    generation, never a traceback or a crash of bpy's exit (exit 139 before)."""
+    before = scene_file.read_bytes()
+    r = _batch("--blend", str(scene_file), "--target", "Chair", "--action", "sit", *extra, standin=False)
+    assert r.returncode == 2, (r.returncode, r.stderr[-2000:])
+    assert message in r.stderr and "Traceback" not in r.stderr, r.stderr[-2000:]
+    assert scene_file.read_bytes() == before and list(tmp_path.iterdir()) == []

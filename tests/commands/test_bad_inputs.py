@@ -1,0 +1,140 @@
+"""Bad input at the command line's door (issue 17): every case ends in one message that
+says what is wrong (argparse's usage errors exit 2, the project's errors exit 1), and
+nothing is written or changed: no output file, the input mesh byte for byte as it was."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from core.cli import main as cli_main
+from core.objects.library import make_object
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture
+def files(tmp_path):
+    chair = make_object("chair", 0)
+    mesh = tmp_path / "chair.obj"
+    trimesh.Trimesh(chair.vertices, chair.faces, process=False).export(mesh)
+    for name, scale in (("big.obj", 100.0), ("tiny.obj", 0.01)):
+        trimesh.Trimesh(chair.vertices * scale, chair.faces, process=False).export(tmp_path / name)
+    (tmp_path / "garbage.obj").write_text("this is not a mesh\n\x00\x01")
+    (tmp_path / "empty.obj").write_text("")
+    v = np.asarray(chair.vertices).copy()
+    v[3] = np.nan
+    (tmp_path / "nan.obj").write_text("".join(f"v {a} {b} {c}\n" for a, b, c in v) +
+                                      "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in chair.faces))
+    (tmp_path / "folder").mkdir()
+    weights = REPO / "core" / "weights" / "sit"
+    for name, change in (("w_truncated", "truncate"), ("w_nan_defaults", "nan"), ("w_unknown_key", "key")):
+        d = tmp_path / name
+        shutil.copytree(weights, d)
+        if change == "truncate":
+            data = (d / "denoiser.pt").read_bytes()
+            (d / "denoiser.pt").write_bytes(data[: len(data) // 3])
+        elif change == "nan":
+            (d / "defaults.json").write_text('{"steps": 10, "guidance": NaN}')
+        else:
+            (d / "defaults.json").write_text(json.dumps({"steps": 10, "guidence": 1.0}))
+    return tmp_path
+
+
+S = ["sample", "--action", "sit", "--mesh", "{mesh}", "--out", "{out}"]
+CASES = [
+    # (id, extra args or replacements, exit code, message part)
+    ("samples-huge", ["--samples", "100000"], 2, "outside 1..64"),
+    ("samples-zero", ["--samples", "0"], 2, "outside 1..64"),
+    ("samples-negative", ["--samples", "-5"], 2, "outside 1..64"),
+    ("samples-text", ["--samples", "ten"], 2, "not a whole number"),
+    ("steps-zero", ["--steps", "0"], 2, "outside 1..1000"),
+    ("steps-negative", ["--steps", "-5"], 2, "outside 1..1000"),
+    ("steps-huge", ["--steps", "5000"], 2, "outside 1..1000"),
+    ("guidance-negative", ["--guidance", "-1"], 2, "outside 0.0..100.0"),
+    ("guidance-nan", ["--guidance", "nan"], 2, "outside 0.0..100.0"),
+    ("guidance-inf", ["--guidance", "inf"], 2, "outside 0.0..100.0"),
+    ("guidance-huge", ["--guidance", "1e9"], 2, "outside 0.0..100.0"),
+    ("cfg-negative", ["--cfg", "-50"], 2, "outside 0.0..10.0"),
+    ("cfg-nan", ["--cfg", "nan"], 2, "outside 0.0..10.0"),
+    ("seed-negative", ["--seed", "-1"], 2, "outside 0.."),
+    ("seed-float", ["--seed", "1e23"], 2, "not a whole number"),
+    ("seed-huge", ["--seed", str(2**64)], 2, "outside 0.."),
+    ("facing-nan", ["--facing", "nan"], 2, "not a finite number"),
+    ("start-nan", ["--start", "nan", "0"], 2, "not a finite number"),
+    ("start-inf", ["--start", "0", "inf"], 2, "not a finite number"),
+    ("action-unknown", ["--action", "jump"], 2, "invalid choice"),
+    ("front-unknown", ["--front", "diagonal"], 2, "invalid choice"),
+    ("gradient-unknown", ["--gradient", "sideways"], 2, "invalid choice"),
+    ("out-is-mesh", {"out": "{mesh}"}, 2, "would overwrite it"),
+    ("out-missing-folder", {"out": "{tmp}/nowhere/m.npz"}, 2, "does not exist"),
+    ("out-is-folder", {"out": "{tmp}/folder"}, 2, "is a folder"),
+    ("bvh-missing-folder", ["--bvh", "{tmp}/nowhere/m.bvh"], 2, "does not exist"),
+    ("bvh-is-out", ["--bvh", "{out}"], 2, "the same file"),
+    ("bvh-is-mesh", ["--bvh", "{mesh}"], 2, "would overwrite it"),
+    ("mesh-missing", {"mesh": "{tmp}/missing.obj"}, 1, "no mesh file"),
+    ("mesh-garbage", {"mesh": "{tmp}/garbage.obj"}, 1, "holds no triangles"),
+    ("mesh-empty", {"mesh": "{tmp}/empty.obj"}, 1, "holds no triangles"),
+    ("mesh-nan", {"mesh": "{tmp}/nan.obj"}, 1, "NaN"),
+    ("mesh-centimetres", {"mesh": "{tmp}/big.obj"}, 1, "centimetres"),
+    ("mesh-tiny", {"mesh": "{tmp}/tiny.obj"}, 1, "smaller"),
+    ("start-too-far", ["--start", "30", "0"], 1, "at most 5 m"),
+    ("weights-missing", ["--weights", "{tmp}/no_weights"], 1, "no weights"),
+    ("weights-truncated", ["--weights", "{tmp}/w_truncated"], 1, "sha256"),
+    ("defaults-nan", ["--weights", "{tmp}/w_nan_defaults"], 1, "finite"),
+    ("defaults-unknown-key", ["--weights", "{tmp}/w_unknown_key"], 1, "unknown settings"),
+]
+EVAL_CASES = [
+    ("eval-scenes-zero", ["eval", "--action", "sit", "--scenes", "0"], 2, "outside 1.."),
+    ("eval-samples-huge", ["eval", "--action", "sit", "--samples", "1000"], 2, "outside 1..64"),
+    ("eval-guidance-nan", ["eval", "--action", "sit", "--guidance", "nan"], 2, "outside 0.0..100.0"),
+    ("eval-steps-zero", ["eval", "--action", "sit", "--steps", "0"], 2, "outside 1..1000"),
+    ("eval-front-unknown", ["eval", "--action", "sit", "--front", "+x"], 2, "invalid choice"),
+    ("eval-data-missing", ["eval", "--action", "sit", "--scenes", "1", "--data", "{tmp}/no_data"], 1, ""),
+]
+
+
+def _run(argv, capsys) -> tuple[int, str]:
+    try:
+        code = cli_main(argv)
+    except SystemExit as exc:  # argparse's usage errors
+        code = int(exc.code)
+    captured = capsys.readouterr()
+    return code, captured.out + captured.err
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+def test_sample_refuses_bad_input_and_writes_nothing(case, files, capsys):
+    _, change, code, message = case
+    fill = {"mesh": str(files / "chair.obj"), "out": str(files / "m.npz"), "tmp": str(files)}
+    if isinstance(change, dict):
+        fill.update({k: v.format(**fill) for k, v in change.items()})
+        argv = [a.format(**fill) for a in S]
+    else:
+        argv = [a.format(**fill) for a in S]
+        extra = [a.format(**fill) for a in change]
+        if extra[0] == "--action":  # replaces the required one
+            argv[2] = extra[1]
+        else:
+            argv += extra
+    mesh_before = {p.name: p.read_bytes() for p in files.glob("*.obj")}
+    got, text = _run(argv, capsys)
+    assert got == code, text[-1500:]
+    assert message in text, text[-1500:]
+    assert "Traceback" not in text
+    assert not (files / "m.npz").exists() and not list(files.glob("*.tmp*"))
+    assert {p.name: p.read_bytes() for p in files.glob("*.obj")} == mesh_before
+    assert not (files / "nowhere").exists() and list((files / "folder").iterdir()) == []
+
+
+@pytest.mark.parametrize("case", EVAL_CASES, ids=[c[0] for c in EVAL_CASES])
+def test_eval_refuses_bad_input(case, files, capsys):
+    _, argv, code, message = case
+    got, text = _run([a.format(tmp=str(files)) for a in argv], capsys)
+    assert got == code, text[-1500:]
+    assert message in text and "Traceback" not in text
