@@ -46,15 +46,17 @@ def feet_height_correction(char: Character, motion, positions: np.ndarray,
 
 
 def apply_motion(context, obj, motion, action_name: str, frame_start: int, push_to_nla: bool = False,
-                 char: Character | None = None, clean_up_feet: bool = False):
+                 char: Character | None = None, clean_up_feet: bool = False, finishing=None):
     """Resample ``motion`` (a core Motion, world frame) to the scene's frame rate, retarget
     it onto the armature ``obj`` and key it as a new Action. Returns (action, kept).
-    ``clean_up_feet``: core's finishing pass first (``core.generate.feet``: soles on the
-    floor, planted feet held still by leg IK; the pelvis path stays)."""
+    ``clean_up_feet``: core's finishing pass first (``core.generate.finish``: a sit settled
+    on its seat, soles on the floor, planted feet held still by leg IK); ``finishing``:
+    (action, object vertices, faces) for the seat, None for the feet alone."""
     char = char or character(obj)
     fps = scene_fps(context.scene)
     if clean_up_feet:
-        motion = core("feet").finish_feet(motion).motion
+        action, vertices, faces = finishing if finishing is not None else ("lift", None, None)
+        motion = core("finish").finish_motion(motion, action, vertices, faces).motion
     motion = core("resample").resample(motion, fps)
     positions, world_rot = motion.forward_kinematics()
     # Scale to the character: a motion made for another skeleton keeps its path shape,

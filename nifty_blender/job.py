@@ -230,4 +230,4 @@ class GenerationJob:
             raise input_error(f"the character '{i.armature_name}' was deleted during the generation")
         name = f"NIFTY {i.action.capitalize()} {i.target_name}"
         return apply_motion(context, obj, motion, name, i.frame_start, i.push_to_nla, i.character,
-                            clean_up_feet=i.clean_up_feet)
+                            clean_up_feet=i.clean_up_feet, finishing=(i.action, i.vertices, i.faces))

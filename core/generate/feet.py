@@ -239,10 +239,13 @@ def _smooth_max(x: np.ndarray, width: int) -> np.ndarray:
     return np.convolve(padded, np.ones(width) / width, mode="valid")[:len(x)]
 
 
-def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig()) -> FinishedFeet:
+def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
+                pelvis_lift: np.ndarray | None = None) -> FinishedFeet:
     """Soles on the floor and planted feet held still (see the module docstring).
 
-    motion: world frame, floor at z = 0 (any frame rate)."""
+    motion: world frame, floor at z = 0 (any frame rate). pelvis_lift: (F,) metres to
+    raise the whole body by (``seat.seat_lift``) after the planted frames are found, so
+    the legs bend to keep planted feet on the floor."""
     fps = motion.fps
     local = motion.rotation_matrices()
     root = motion.root_translation.copy()
@@ -254,7 +257,13 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig())
     joints, world_rot = motion.forward_kinematics()
     contacts = np.stack([planted_mask(before[:, k], horizontal_speed(joints[:, toe], fps), fps, config)
                          for k, (_, _, _, toe) in enumerate(LEGS)], axis=1)
-    shifts = foot_shifts(joints[:, [leg[3] for leg in LEGS]], before, contacts, fps, config)
+    lifted = before
+    if pelvis_lift is not None:
+        lift = np.asarray(pelvis_lift, dtype=np.float64)
+        root[:, 2] += lift
+        joints[:, :, 2] += lift[:, None]
+        lifted = before + lift[:, None]
+    shifts = foot_shifts(joints[:, [leg[3] for leg in LEGS]], lifted, contacts, fps, config)
     changed = False
     for k, (hip, knee, ankle, _) in enumerate(LEGS):
         f = np.flatnonzero(np.any(np.abs(shifts[:, k]) > 1e-9, axis=-1))

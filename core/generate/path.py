@@ -1,6 +1,6 @@
 """THE generation path: request -> conditions -> the one sampler (classifier-free
-guidance, guidance) -> ranking -> recovery, world frame -> finishing (the feet: soles on
-the floor, planted feet held, ``feet.py``). The Blender add-on, the batch
+guidance, guidance) -> ranking -> recovery, world frame -> finishing (``finish.py``: a
+sit settled on its seat, the soles on the floor, planted feet held). The Blender add-on, the batch
 runner, the preview, ``python -m core sample``, the demo and the evaluation all call it.
 
     request = GenerationRequest(action="sit", vertices=V, faces=T, start_xy=(2.0, -1.0), facing_deg=90.0)
@@ -23,7 +23,7 @@ import torch
 from core.diffusion.cfg import ClassifierFreeGuidance
 from core.diffusion.sampler import SamplerStep, run_to_end, sample_guided_steps
 from core.diffusion.schedule import SamplingPlan
-from core.generate.feet import finish_feet
+from core.generate.finish import finish_motion
 from core.generate.limits import check_request
 from core.generate.models import InteractionModels, load_models
 from core.generate.request import GenerationRequest, GenerationResult
@@ -57,7 +57,7 @@ def generate_interaction_steps(
     )
     motions = tuple(scene.world_from_person.apply_motion(m) for m in motions_from_states(result.states, scene.skeleton))
     if request.finish_feet:
-        motions = tuple(finish_feet(m).motion for m in motions)
+        motions = tuple(finish_motion(m, request.action, request.vertices, request.faces).motion for m in motions)
     return GenerationResult(motions, result.scores.numpy().astype(np.float64), result.best, scene.fronts,
                             result.energies.numpy().astype(np.float64), scene.world_from_objects)
 

@@ -48,7 +48,7 @@ class GenerationRequest:
     skeleton_offsets: np.ndarray | None = None    # (22, 3) rest offsets; instead of bone_lengths
     start_state: np.ndarray | None = None         # (336,) first pose state (person canonical frame);
                                                   # default: the weights' standing start pose
-    finish_feet: bool = True                      # soles on the floor, planted feet held (core.generate.feet)
+    finish_feet: bool = True                      # finishing: seat, soles on the floor, planted feet (finish.py)
 
 
 @dataclass(frozen=True)

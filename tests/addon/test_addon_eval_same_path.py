@@ -64,7 +64,8 @@ def test_generate_and_the_evaluation_give_the_same_candidates(real_generator, ac
     assert evaluated.fronts == addon.fronts and evaluated.best == addon.best
     np.testing.assert_allclose(evaluated.scores, addon.scores, rtol=1e-4, atol=1e-6)
     # the add-on finishes the feet when it keys (Clean Up Feet), the evaluation in the path: the same pass
-    from core.generate.feet import finish_feet
+    from core.generate.finish import finish_motion
 
     for a, b in zip(evaluated.motions, addon.motions):
-        np.testing.assert_allclose(a.joints(), finish_feet(b).motion.joints(), atol=1e-4)
+        np.testing.assert_allclose(a.joints(), finish_motion(b, action, inputs.vertices, inputs.faces).motion.joints(),
+                                   atol=1e-4)

@@ -1,5 +1,6 @@
-"""The feet's finishing pass (``core.generate.feet``): soles on the floor, planted feet
-held still by leg IK, the body above the legs as generated."""
+"""The finishing passes: the feet (``core.generate.feet``: soles on the floor, planted
+feet held still by leg IK, the body above the legs as generated) and the seat
+(``core.generate.seat``: a sit lifted out of the seat it sank into)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ from core.factory.metrics.foot_skate import foot_skating
 from core.generate import GenerationRequest, generate_interaction
 from core.generate.feet import (FootContactConfig, LEGS, finish_feet, planted_mask, planted_slide_cm_per_frame,
                                 sole_heights, sole_points, spans)
+from core.generate.finish import finish_motion
+from core.generate.seat import seat_depth, up_facing_points
 from core.motion.motion import Motion
 from core.objects.library import make_object
 
@@ -88,4 +91,25 @@ def test_the_generation_path_finishes_by_default():
     raw = generate_interaction(GenerationRequest(**{**req.__dict__, "finish_feet": False}))
     assert finished.best == raw.best and np.array_equal(finished.scores, raw.scores)
     for a, b in zip(finished.motions, raw.motions):
-        np.testing.assert_allclose(a.joints(), finish_feet(b).motion.joints())
+        np.testing.assert_allclose(a.joints(), finish_motion(b, "sit", v, obj.faces).motion.joints())
+
+
+def test_a_body_sunk_into_its_seat_is_lifted_onto_it():
+    """The finishing pass pushes a sit out of the seat it sank into (and the legs keep
+    the planted feet on the floor)."""
+    obj = make_object("chair", 3)
+    v = np.asarray(obj.vertices) + [0.4, 2.2, 0.0]
+    m = finish_motion(generated("sit"), "sit", v, obj.faces).motion  # settled
+    tops = up_facing_points(v, obj.faces)
+    assert seat_depth(m, tops) < 0.005
+    sunk = Motion(m.rotations, m.root_translation - [0.0, 0.0, 0.10], m.skeleton, m.fps)
+    assert seat_depth(sunk, tops) > 0.09
+    out = finish_motion(sunk, "sit", v, obj.faces)
+    assert seat_depth(out.motion, tops) < 0.005
+    np.testing.assert_allclose(out.motion.root_translation[-1, 2], m.root_translation[-1, 2], atol=0.005)
+    assert out.soles_after.min() > -0.001
+    # a lift is not lifted: its hands belong in the object's reach
+    box = make_object("box", 1)
+    lift = generated("lift")
+    assert np.array_equal(finish_motion(lift, "lift", box.vertices, box.faces).motion.root_translation[:, 2],
+                          finish_feet(lift).motion.root_translation[:, 2])

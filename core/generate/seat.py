@@ -1,0 +1,91 @@
+"""Settling a sit on its seat: the body lifted out of the seat it sank into.
+
+The guided model reaches the seat, but its last poses often sink into it: measured on
+the keyed character, the pelvis joint ended a median 2 cm *below* the seat's top, where
+real seated CMU anchors sit 8-28 cm above theirs. The field learned the seat's height to
+a few centimetres only, and the contact ranking asks for touching, not for resting.
+
+This pass measures, in the last frame, how far the seat's top surface lies above the
+body's buttocks and thighs (the vertices skinned to the pelvis and the thighs), from
+up-facing surface samples of the object (a height field: the highest up-facing surface
+under each body point, within ``REACH_M`` above it -- a backrest or an armrest faces
+sideways and does not count), and lifts the pelvis by that much, eased in over the last
+``blend_s`` seconds. The feet's pass then puts the feet back on the floor by leg IK
+(``feet.py``: contacts are found before the lift).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import scipy.spatial
+
+from core.body.skinning import skin
+from core.body.template import DEFAULT_SHAPE, load_body_shape
+from core.motion.motion import Motion
+from core.objects.point_cloud import face_areas, points_from_barycentric, sample_surface
+from core.skeleton import JOINT_INDEX, Skeleton
+
+SEAT_JOINTS = ("pelvis", "left_hip", "right_hip")   # the buttocks and the backs of the thighs
+REACH_M = 0.25        # a seat top this far above a body point at most (else it is not under it)
+RADIUS_M = 0.03       # up-facing samples this close (horizontally) to a body point lie under it
+UP = 0.7              # a face whose normal's z is over this faces up
+TOP_POINTS = 4000
+
+
+@functools.lru_cache(maxsize=16)
+def _seat_vertices(offsets_bytes: bytes):
+    skeleton = Skeleton(np.frombuffer(offsets_bytes, dtype=np.float64).reshape(22, 3).copy())
+    body = load_body_shape(DEFAULT_SHAPE, skeleton)
+    joints = [JOINT_INDEX[j] for j in SEAT_JOINTS]
+    mask = body.weights[:, joints].sum(1) >= 0.5
+    return body.vertices[mask], body.weights[mask], body.rest_joints
+
+
+def up_facing_points(vertices: np.ndarray, faces: np.ndarray, count: int = TOP_POINTS) -> np.ndarray:
+    """(count, 3) seeded samples of the object's up-facing surface (world), or (0, 3)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    tri = v[f]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = face_areas(v, f)
+    up = normal[:, 2] > UP * np.maximum(np.linalg.norm(normal, axis=1), 1e-12)
+    if not up.any() or area[up].sum() <= 0:
+        return np.zeros((0, 3))
+    face, bary = sample_surface(np.where(up, area, 0.0), count, seed=0)
+    return points_from_barycentric(v, f, face, bary)
+
+
+def seat_depth(motion: Motion, tops: np.ndarray, frame: int = -1) -> float:
+    """How far (m) the seat's top lies above the lowest-lying seat-contact body point in
+    ``frame``: the lift that puts the body on the surface (0 when nothing is under it)."""
+    if len(tops) == 0:
+        return 0.0
+    rest, weights, rest_joints = _seat_vertices(np.ascontiguousarray(motion.skeleton.offsets, np.float64).tobytes())
+    rot = motion.rotation_matrices()[frame]
+    body, _ = skin(rest, weights, rest_joints, rot, motion.root_translation[frame])
+    body = body.numpy()
+    tree = scipy.spatial.cKDTree(tops[:, :2])
+    depth = 0.0
+    for i, near in enumerate(tree.query_ball_point(body[:, :2], RADIUS_M)):
+        if not near:
+            continue
+        above = tops[near, 2] - body[i, 2]
+        above = above[(above > 0) & (above <= REACH_M)]
+        if len(above):
+            depth = max(depth, float(above.max()))
+    return depth
+
+
+def seat_lift(motion: Motion, vertices: np.ndarray, faces: np.ndarray, blend_s: float = 1.0) -> np.ndarray:
+    """(F,) how far to lift the pelvis: the last frame's seat depth, eased in (smoothstep)
+    over the last ``blend_s`` seconds, 0 before."""
+    depth = seat_depth(motion, up_facing_points(vertices, faces))
+    frames = motion.num_frames
+    lift = np.zeros(frames)
+    if depth <= 0:
+        return lift
+    n = max(1, min(frames - 1, int(round(blend_s * motion.fps))))
+    t = np.clip((np.arange(frames) - (frames - 1 - n)) / n, 0.0, 1.0)
+    return depth * t * t * (3 - 2 * t)
