@@ -13,5 +13,10 @@ from core.motion.motion import Motion
 
 def finish_motion(motion: Motion, action: str, vertices: np.ndarray, faces: np.ndarray) -> FinishedFeet:
     """motion: world frame (any frame rate); vertices (V, 3) world, faces (T, 3): the object."""
-    lift = seat_lift(motion, vertices, faces) if action == "sit" else None
-    return finish_feet(motion, pelvis_lift=lift)
+    if action != "sit":
+        return finish_feet(motion)
+    lift = seat_lift(motion, vertices, faces)
+    out = finish_feet(motion, pelvis_lift=lift)
+    # the legs' IK turns the thighs, which can dip into the seat's front edge: once more
+    more = seat_lift(out.motion, vertices, faces)
+    return finish_feet(motion, pelvis_lift=lift + more) if more.max() > 0 else out

@@ -6,10 +6,11 @@ real seated CMU anchors sit 8-28 cm above theirs. The field learned the seat's h
 a few centimetres only, and the contact ranking asks for touching, not for resting.
 
 This pass measures, in the last frame, how far the seat's top surface lies above the
-body's buttocks and thighs (the vertices skinned to the pelvis and the thighs), from
-up-facing surface samples of the object (a height field: the highest up-facing surface
-under each body point, within ``REACH_M`` above it -- a backrest or an armrest faces
-sideways and does not count), and lifts the pelvis by that much, eased in over the last
+body's buttocks and thighs that are inside the object (the vertices skinned to the pelvis
+and the thighs), from up-facing surface samples of the object (a height field: the
+highest up-facing surface over each body point, within ``REACH_M`` above it -- a
+backrest or an armrest faces sideways and does not count), and lifts the pelvis by that
+much, eased in over the last
 ``blend_s`` seconds. The feet's pass then puts the feet back on the floor by leg IK
 (``feet.py``: contacts are found before the lift).
 """
@@ -22,6 +23,7 @@ import numpy as np
 import scipy.spatial
 
 from core.body.skinning import skin
+from core.geometry.mesh_distance import MeshQuery
 from core.body.template import DEFAULT_SHAPE, load_body_shape
 from core.motion.motion import Motion
 from core.objects.point_cloud import face_areas, points_from_barycentric, sample_surface
@@ -32,6 +34,7 @@ REACH_M = 0.25        # a seat top this far above a body point at most (else it 
 RADIUS_M = 0.03       # up-facing samples this close (horizontally) to a body point lie under it
 UP = 0.7              # a face whose normal's z is over this faces up
 TOP_POINTS = 4000
+ITERATIONS = 4        # lifts measured again until no seat point is inside
 
 
 @functools.lru_cache(maxsize=16)
@@ -57,9 +60,11 @@ def up_facing_points(vertices: np.ndarray, faces: np.ndarray, count: int = TOP_P
     return points_from_barycentric(v, f, face, bary)
 
 
-def seat_depth(motion: Motion, tops: np.ndarray, frame: int = -1) -> float:
-    """How far (m) the seat's top lies above the lowest-lying seat-contact body point in
-    ``frame``: the lift that puts the body on the surface (0 when nothing is under it)."""
+def seat_depth(motion: Motion, tops: np.ndarray, inside=None, frame: int = -1) -> float:
+    """How far (m) the seat's top lies above the deepest seat-contact body point that is
+    inside the object in ``frame``: the lift that puts the body on the surface (0 when
+    none is inside). ``inside``: (N, 3) -> (N,) bool, the object's inside test
+    (``MeshQuery.contains``); None counts every point under a top as inside."""
     if len(tops) == 0:
         return 0.0
     rest, weights, rest_joints = _seat_vertices(np.ascontiguousarray(motion.skeleton.offsets, np.float64).tobytes())
@@ -67,21 +72,32 @@ def seat_depth(motion: Motion, tops: np.ndarray, frame: int = -1) -> float:
     body, _ = skin(rest, weights, rest_joints, rot, motion.root_translation[frame])
     body = body.numpy()
     tree = scipy.spatial.cKDTree(tops[:, :2])
-    depth = 0.0
+    under = np.zeros(len(body))
     for i, near in enumerate(tree.query_ball_point(body[:, :2], RADIUS_M)):
-        if not near:
-            continue
-        above = tops[near, 2] - body[i, 2]
-        above = above[(above > 0) & (above <= REACH_M)]
-        if len(above):
-            depth = max(depth, float(above.max()))
-    return depth
+        if near:
+            above = tops[near, 2] - body[i, 2]
+            above = above[(above > 0) & (above <= REACH_M)]
+            under[i] = above.max() if len(above) else 0.0
+    candidates = np.flatnonzero(under > 0)
+    if len(candidates) and inside is not None:
+        # a thigh hanging past the seat's edge is beside it, not in it
+        candidates = candidates[np.asarray(inside(body[candidates]), dtype=bool)]
+    return float(under[candidates].max()) if len(candidates) else 0.0
 
 
 def seat_lift(motion: Motion, vertices: np.ndarray, faces: np.ndarray, blend_s: float = 1.0) -> np.ndarray:
     """(F,) how far to lift the pelvis: the last frame's seat depth, eased in (smoothstep)
     over the last ``blend_s`` seconds, 0 before."""
-    depth = seat_depth(motion, up_facing_points(vertices, faces))
+    query = MeshQuery(np.asarray(vertices, np.float64), np.asarray(faces))
+    tops = up_facing_points(vertices, faces)
+    depth = 0.0
+    for _ in range(ITERATIONS):
+        # a point under a thin seat is not inside it until the body rises into the seat
+        lifted = Motion(motion.rotations, motion.root_translation + [0.0, 0.0, depth], motion.skeleton, motion.fps)
+        more = seat_depth(lifted, tops, query.contains)
+        if more < 0.002:
+            break
+        depth += more
     frames = motion.num_frames
     lift = np.zeros(frames)
     if depth <= 0:

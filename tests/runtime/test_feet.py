@@ -16,6 +16,7 @@ from core.generate.feet import (FootContactConfig, LEGS, finish_feet, planted_ma
                                 sole_heights, sole_points, spans)
 from core.generate.finish import finish_motion
 from core.generate.seat import seat_depth, up_facing_points
+from core.geometry.mesh_distance import MeshQuery
 from core.motion.motion import Motion
 from core.objects.library import make_object
 
@@ -100,13 +101,14 @@ def test_a_body_sunk_into_its_seat_is_lifted_onto_it():
     obj = make_object("chair", 3)
     v = np.asarray(obj.vertices) + [0.4, 2.2, 0.0]
     m = finish_motion(generated("sit"), "sit", v, obj.faces).motion  # settled
-    tops = up_facing_points(v, obj.faces)
-    assert seat_depth(m, tops) < 0.005
+    tops, inside = up_facing_points(v, obj.faces), MeshQuery(v, obj.faces).contains
+    assert seat_depth(m, tops, inside) < 0.005
     sunk = Motion(m.rotations, m.root_translation - [0.0, 0.0, 0.10], m.skeleton, m.fps)
-    assert seat_depth(sunk, tops) > 0.09
+    assert seat_depth(sunk, tops, inside) > 0.02  # in the seat (a thin seat: only its thickness shows)
     out = finish_motion(sunk, "sit", v, obj.faces)
-    assert seat_depth(out.motion, tops) < 0.005
-    np.testing.assert_allclose(out.motion.root_translation[-1, 2], m.root_translation[-1, 2], atol=0.005)
+    assert seat_depth(out.motion, tops, inside) < 0.005
+    # back on the seat: the pelvis where the settled sit had it, give or take the seat's thickness
+    assert abs(out.motion.root_translation[-1, 2] - m.root_translation[-1, 2]) < 0.04
     assert out.soles_after.min() > -0.001
     # a lift is not lifted: its hands belong in the object's reach
     box = make_object("box", 1)
