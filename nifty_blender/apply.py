@@ -49,9 +49,9 @@ def apply_motion(context, obj, motion, action_name: str, frame_start: int, push_
                  char: Character | None = None, clean_up_feet: bool = False, finishing=None):
     """Resample ``motion`` (a core Motion, world frame) to the scene's frame rate, retarget
     it onto the armature ``obj`` and key it as a new Action. Returns (action, kept).
-    ``clean_up_feet``: core's finishing pass first (``core.generate.finish``: a sit settled
-    on its seat, soles on the floor, planted feet held still by leg IK); ``finishing``:
-    (action, object vertices, faces) for the seat, None for the feet alone."""
+    ``clean_up_feet``: core's finishing pass first (``core.generate.finish``: soles on the
+    floor, planted feet held still by leg IK); ``finishing``: (action, object vertices,
+    faces), what the pass is told of the object."""
     char = char or character(obj)
     fps = scene_fps(context.scene)
     if clean_up_feet:

@@ -24,7 +24,7 @@ CORE_MODULES: dict[str, str] = {
     "errors": "errors",                  # NiftyError, InputError, MeshError
     "skeleton": "skeleton",              # the template skeleton, forward kinematics, FOOT_JOINTS
     "generate": "generate",              # GenerationRequest, generate_interaction_steps, check_mesh
-    "finish": "generate.finish",         # Clean Up Feet: seat settling, soles on the floor, planted feet held
+    "finish": "generate.finish",         # Clean Up Feet: soles on the floor, planted feet held
     "resample": "motion.resample",       # a Motion at the scene's frame rate
     "body": "body",                      # the default character's skinned body
     "library": "objects.library",        # the library chairs, boxes, ...

@@ -1,6 +1,6 @@
 """THE generation path: request -> conditions -> the one sampler (classifier-free
-guidance, guidance) -> ranking -> recovery, world frame -> finishing (``finish.py``: a
-sit settled on its seat, the soles on the floor, planted feet held). The Blender add-on, the batch
+guidance, guidance) -> ranking -> recovery, world frame -> finishing (``finish.py``: the
+soles on the floor, planted feet held; a sit settled on its seat where the settings ask). The Blender add-on, the batch
 runner, the preview, ``python -m core sample``, the demo and the evaluation all call it.
 
     request = GenerationRequest(action="sit", vertices=V, faces=T, start_xy=(2.0, -1.0), facing_deg=90.0)
@@ -57,7 +57,8 @@ def generate_interaction_steps(
     )
     motions = tuple(scene.world_from_person.apply_motion(m) for m in motions_from_states(result.states, scene.skeleton))
     if request.finish_feet:
-        motions = tuple(finish_motion(m, request.action, request.vertices, request.faces).motion for m in motions)
+        motions = tuple(finish_motion(m, request.action, request.vertices, request.faces, settings.settle_seat).motion
+                        for m in motions)
     return GenerationResult(motions, result.scores.numpy().astype(np.float64), result.best, scene.fronts,
                             result.energies.numpy().astype(np.float64), scene.world_from_objects)
 

@@ -29,12 +29,12 @@ from core.motion.motion import Motion
 from core.objects.point_cloud import face_areas, points_from_barycentric, sample_surface
 from core.skeleton import JOINT_INDEX, Skeleton
 
-SEAT_JOINTS = ("pelvis", "left_hip", "right_hip")   # the buttocks and the backs of the thighs
+SEAT_JOINTS = ("pelvis",)   # the buttocks (a thigh across the seat's edge is the pose's, not a sinking body)
 REACH_M = 0.25        # a seat top this far above a body point at most (else it is not under it)
 RADIUS_M = 0.03       # up-facing samples this close (horizontally) to a body point lie under it
 UP = 0.7              # a face whose normal's z is over this faces up
 TOP_POINTS = 4000
-ITERATIONS = 4        # lifts measured again until no seat point is inside
+ITERATIONS = 1        # lifts measured again until no seat point is inside
 
 
 @functools.lru_cache(maxsize=16)
