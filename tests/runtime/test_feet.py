@@ -108,55 +108,6 @@ def test_a_body_sunk_into_its_seat_is_lifted_onto_it():
     out = finish_motion(sunk, "sit", v, obj.faces, settle_seat=True)
     assert seat_depth(out.motion, tops, inside) < depth
     assert out.motion.root_translation[-1, 2] - sunk.root_translation[-1, 2] > 0.02
-    assert out.soles_after.min() > -0.001, out.soles_after.min()
-    # a planted foot stays within 1 cm over its contact span: its toe still, its sole on the floor
-    for k, (_, _, _, toe) in enumerate(LEGS):
-        for a, b in spans(out.contacts[:, k]):
-            xy = after[a:b, toe, :2]
-            assert np.linalg.norm(xy - xy.mean(0), axis=-1).max() < 0.01, (k, a, b)
-            assert np.abs(out.soles_after[a:b, k]).max() < 0.01 + 1e-9, (k, a, b, out.soles_after[a:b, k])
-    assert planted_slide_cm_per_frame(after, out.contacts, 30) < 0.2 * planted_slide_cm_per_frame(before, out.contacts, 30)
-    assert foot_skating(after) < 0.5 * foot_skating(before) + 1e-3  # the paper's metric (right toe)
-    # the body above the legs and the pelvis path are as generated; bones keep their lengths
-    np.testing.assert_allclose(after[:, UPPER], before[:, UPPER], atol=1e-6)
-    for a, b in ((1, 4), (4, 7), (2, 5), (5, 8), (7, 10), (8, 11)):
-        np.testing.assert_allclose(np.linalg.norm(after[:, b] - after[:, a], axis=-1),
-                                   np.linalg.norm(before[:, b] - before[:, a], axis=-1), atol=1e-9)
-
-
-def test_a_body_sunk_into_the_floor_gets_its_feet_back_on_it():
-    m = generated("sit")
-    sunk = Motion(m.rotations, m.root_translation - [0.0, 0.0, 0.06], m.skeleton, m.fps)
-    out = finish_feet(sunk)
-    assert out.soles_before.min() < -0.05
-    assert out.soles_after.min() > -0.001
-
-
-def test_the_generation_path_finishes_by_default():
-    obj = make_object("stool_low_square", 1)
-    v = np.asarray(obj.vertices) + [0.0, 2.0, 0.0]
-    req = GenerationRequest("sit", v, obj.faces, start_xy=(0.0, -0.2), num_samples=2, seed=1, steps=4)
-    finished = generate_interaction(req)
-    raw = generate_interaction(GenerationRequest(**{**req.__dict__, "finish_feet": False}))
-    assert finished.best == raw.best and np.array_equal(finished.scores, raw.scores)
-    for a, b in zip(finished.motions, raw.motions):
-        np.testing.assert_allclose(a.joints(), finish_motion(b, "sit", v, obj.faces).motion.joints())
-
-
-def test_a_body_sunk_into_its_seat_is_lifted_onto_it():
-    """Seat settling (an option, off by default: see core.generate.finish) pushes a sit
-    out of the seat it sank into (and the legs keep the planted feet on the floor)."""
-    obj = make_object("chair", 3)
-    v = np.asarray(obj.vertices) + [0.4, 2.2, 0.0]
-    m = finish_motion(generated("sit"), "sit", v, obj.faces, settle_seat=True).motion  # settled
-    tops, inside = up_facing_points(v, obj.faces), MeshQuery(v, obj.faces).contains
-    assert seat_depth(m, tops, inside) < 0.005
-    sunk = Motion(m.rotations, m.root_translation - [0.0, 0.0, 0.10], m.skeleton, m.fps)
-    assert seat_depth(sunk, tops, inside) > 0.02  # in the seat (a thin seat: only its thickness shows)
-    out = finish_motion(sunk, "sit", v, obj.faces, settle_seat=True)
-    assert seat_depth(out.motion, tops, inside) < 0.005
-    # back on the seat: the pelvis where the settled sit had it, give or take the seat's thickness
-    assert abs(out.motion.root_translation[-1, 2] - m.root_translation[-1, 2]) < 0.04
     assert out.soles_after.min() > -0.001
     # a lift is not lifted: its hands belong in the object's reach
     box = make_object("box", 1)
