@@ -207,7 +207,9 @@ def run_scenes(bpy, action, scenes, fps, cleanup, log):
         row = {"kind": scene.kind, "seconds": seconds, **_floor_and_feet(verts, heads, feet, fps),
                **_contact(verts, scene.vertices, scene.faces, fps, action)}
         front = job.result.world_from_objects[job.result.best][:2, 1]
-        row["front_right"] = bool(front @ [0.0, 1.0] > math.cos(math.radians(10)))
+        size = scene.vertices.max(0) - scene.vertices.min(0)
+        either = size[0] > 1.4 * size[1]  # elongated along x: either long side is its front
+        row["front_right"] = bool((abs(front[1]) if either else front[1]) > math.cos(math.radians(10)))
         seat = _seat_height(scene) if action == "sit" else None
         if seat is not None:
             row["pelvis_over_seat_m"] = float(heads["pelvis"][-1, 2] - seat)
