@@ -1,6 +1,6 @@
 """Pictures of the feet from the side: the same generated candidate keyed onto the NIFTY
 character without and with Clean Up Feet (core's finishing pass), seen from low at the
-floor's level (a feet below the floor are cut off by it), frames 1, 50, 100, 150.
+floor's level (feet below the floor are cut off by it), frames 1, 50, 100, 150.
 
     python tools/render_feet_side.py [--out docs] [--seed 0]
 
@@ -42,6 +42,10 @@ def main(argv=None) -> int:
         for o in [o for o in bpy.data.objects if o.type == "MESH" and o.parent is None]:
             bpy.data.objects.remove(o, do_unlink=True)
         obj, _ = add_library_object(bpy.context, kind, 0, (0.0, 2.5, 0.0), math.pi)
+        rig.animation_data_clear()  # the character back where it stood, in its rest pose
+        for bone in rig.pose.bones:
+            bone.matrix_basis.identity()
+        scene.frame_set(1)
         bpy.context.view_layer.update()
         s = scene.nifty
         s.target, s.character, s.candidates, s.seed, s.object_front = obj, rig, 10, args.seed, "AUTO"
