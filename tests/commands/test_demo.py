@@ -30,6 +30,18 @@ _BLEND_CHECK = (
     "out = {o.name: [o.animation_data.action.name, list(o.animation_data.action.frame_range)]\n"
     "       for o in bpy.data.objects if o.type == 'ARMATURE' and o.animation_data and o.animation_data.action}\n"
     "out['meshes'] = sorted(o.name for o in bpy.data.objects if o.type == 'MESH')\n"
+    "import numpy as np\n"
+    "low = {}\n"  # each character's lowest evaluated body vertex, every 5th frame
+    "for rig in [o for o in bpy.data.objects if o.type == 'ARMATURE' and o.animation_data]:\n"
+    "    body = [c for c in rig.children if c.type == 'MESH'][0]\n"
+    "    f0, f1 = (int(x) for x in rig.animation_data.action.frame_range)\n"
+    "    for f in range(f0, f1 + 1, 5):\n"
+    "        bpy.context.scene.frame_set(f)\n"
+    "        ev = body.evaluated_get(bpy.context.evaluated_depsgraph_get()); m = ev.to_mesh()\n"
+    "        v = np.empty(len(m.vertices) * 3); m.vertices.foreach_get('co', v); ev.to_mesh_clear()\n"
+    "        w = np.array(body.matrix_world); z = (v.reshape(-1, 3) @ w[:3, :3].T + w[:3, 3])[:, 2]\n"
+    "        low[rig.name] = min(low.get(rig.name, 9.0), float(z.min()))\n"
+    "out['lowest'] = low\n"
     "print(json.dumps(out)); sys.stdout.flush(); os._exit(0)\n"
 )
 
@@ -67,3 +79,6 @@ def test_blender_demo_scene_through_the_addon(tmp_path):
     assert scene["NIFTY Character"] == ["NIFTY Sit Chair", [1.0, 150.0]]
     assert scene["NIFTY Character.001"] == ["NIFTY Lift Box", [1.0, 150.0]]
     assert {"Chair", "Box", "Floor"} <= set(scene["meshes"])
+    # the characters' feet on the floor (issue 15): no vertex of either body more than 1 cm under it
+    assert set(scene["lowest"]) == {"NIFTY Character", "NIFTY Character.001"}
+    assert all(low > -0.01 for low in scene["lowest"].values()), scene["lowest"]
