@@ -78,9 +78,19 @@ def load_training_data(action: str, data: str):
 
 
 def _run(args: argparse.Namespace) -> int:
+    from core.factory.training.loop import close_distributed, init_distributed
+
+    init_distributed()
+    try:
+        return _train(args)
+    finally:
+        close_distributed()
+
+
+def _train(args: argparse.Namespace) -> int:
     from core.factory.training.loop import TrainConfig, init_distributed
 
-    dist_info = init_distributed()
+    dist_info = init_distributed()  # joined already by _run: this returns the same group
     shard = load_training_data(args.action, args.data)
     if dist_info.is_main:
         print(f"{len(shard)} {args.action} motions from {args.data}", file=sys.stderr)

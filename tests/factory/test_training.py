@@ -48,12 +48,13 @@ def test_torchrun_two_processes_match_one_process_with_the_whole_batch(tmp_path)
         "import json, sys, torch\n"
         f"sys.path.insert(0, {str(TESTS)!r}); sys.path.insert(0, {str(REPO)!r})\n"
         "torch.set_num_threads(1)\n"
-        "from core.factory.training.denoiser_training import train_denoiser\nfrom core.factory.training.loop import TrainConfig, init_distributed\n"
+        "from core.factory.training.denoiser_training import train_denoiser\nfrom core.factory.training.loop import TrainConfig, close_distributed, init_distributed\n"
         "from tiny_models import tiny_config, tiny_shard\n"
         "info = init_distributed()\n"
         "_, losses = train_denoiser(tiny_shard(), tiny_config(), TrainConfig(steps=5, batch_size=8, log_every=1000,"
         " checkpoint_every=1000), None, log=None, dist_info=info)\n"
         "if info.is_main: json.dump(losses, open(sys.argv[1], 'w'))\n"
+        "close_distributed()\n"
     )
     out = tmp_path / "losses.json"
     env = dict(os.environ, OMP_NUM_THREADS="1")

@@ -61,6 +61,15 @@ def init_distributed() -> DistInfo:
     return DistInfo(dist.get_rank(), dist.get_world_size())
 
 
+def close_distributed() -> None:
+    """Leave the process group (if any): its threads must stop before the interpreter
+    exits, else a rank can abort at exit ("terminate called without an active exception")."""
+    import torch.distributed as dist
+
+    if dist.is_available() and dist.is_initialized():
+        dist.destroy_process_group()
+
+
 def rank_slice(n: int, dist_info: DistInfo) -> slice:
     if n % dist_info.world:
         raise ValueError(f"the batch ({n}) must divide evenly over {dist_info.world} processes")
