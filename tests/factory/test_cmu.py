@@ -112,4 +112,4 @@ def test_the_default_mocap_folder_is_the_shared_one_beside_the_repository(cmu_di
     from core.factory.mocap.cached_set import default_mocap_dir
 
     monkeypatch.delenv("NIFTY_MOCAP_DIR", raising=False)
-    assert default_mocap_dir() == cmu_dir.resolve()
+    assert default_mocap_dir() is not None and default_mocap_dir().resolve() == cmu_dir.resolve()
