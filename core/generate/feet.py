@@ -18,6 +18,8 @@ returns (``GenerationRequest.finish_feet``) and by the add-on's Clean Up Feet:
    the smallest leg adjustments) and the sole rests on the floor. The shift is faded in
    before and out after each span while the foot is in the air. In every frame no sole
    goes below the floor.
+   Nothing above the feet goes below the floor either (a hand reaching under a low box,
+   a knee): the body is raised by that much, smoothly, before the legs are solved.
 4. **Legs.** A two-bone IK of thigh and shin (hip fixed, knee kept in its bending plane)
    moves the ankle by that shift, the foot keeps its world orientation. The pelvis path
    and every joint above the hips stay as generated, so where the body goes and how it
@@ -44,6 +46,8 @@ LEGS = tuple(tuple(JOINT_INDEX[f"{side}_{j}"] for j in ("hip", "knee", "ankle", 
              for side in ("left", "right"))
 KNEE_FORWARD = np.array([0.0, 1.0, 0.0])  # our T-pose faces +Y: a knee bends that way
 SOLE_BAND_M = 0.015      # rest vertices this close to the foot's lowest are its sole
+UPPER_STRIDE = 2         # every 2nd vertex of the body above the feet checked against the floor
+NEAR_FLOOR_M = 0.15      # ... in the frames where a joint other than the feet's is this low
 FOOT_WEIGHT = 0.5        # ... and at least this much skinned to the foot's ankle and toe
 
 
@@ -89,6 +93,36 @@ def _sole_points_cached(offsets_bytes: bytes) -> SolePoints:
         sole = on_foot & (body.vertices[:, 2] <= low + SOLE_BAND_M)
         feet.append((body.vertices[sole], body.weights[sole], body.rest_joints))
     return SolePoints(tuple(feet))
+
+
+@functools.lru_cache(maxsize=16)
+def _upper_body_cached(offsets_bytes: bytes):
+    skeleton = Skeleton(np.frombuffer(offsets_bytes, dtype=np.float64).reshape(22, 3).copy())
+    body = load_body_shape(DEFAULT_SHAPE, skeleton)
+    feet = [j for leg in LEGS for j in leg[2:]]
+    upper = np.flatnonzero(body.weights[:, feet].sum(1) < 0.5)[::UPPER_STRIDE]
+    return body.vertices[upper], body.weights[upper], body.rest_joints
+
+
+def upper_body_low(local_rotations: np.ndarray, root: np.ndarray, skeleton: Skeleton,
+                   joints: np.ndarray | None = None) -> np.ndarray:
+    """(F,) the lowest point of the body above the feet (hands, knees, shins, the rest;
+    every ``UPPER_STRIDE``-th vertex) per frame; only frames with a joint other than the
+    feet's within ``NEAR_FLOOR_M`` of the floor are skinned (the others get that joint's
+    height: no vertex of a limb lies far below its joints). ``joints``: (F, 22, 3) world
+    positions if known."""
+    if joints is None:
+        joints, _ = Motion(quat_from_matrix(local_rotations), root, skeleton).forward_kinematics()
+    feet = {j for leg in LEGS for j in leg[2:]}
+    others = [j for j in range(22) if j not in feet]
+    low = joints[:, others, 2].min(1)
+    near = np.flatnonzero(low < NEAR_FLOOR_M)
+    if len(near):
+        rest, weights, rest_joints = _upper_body_cached(np.ascontiguousarray(skeleton.offsets, np.float64).tobytes())
+        vertices, _ = skin(rest, weights, rest_joints, local_rotations[near], root[near])
+        low = low.copy()
+        low[near] = vertices[..., 2].amin(-1).numpy()
+    return low
 
 
 def sole_points(skeleton: Skeleton) -> SolePoints:
@@ -258,6 +292,12 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
     contacts = np.stack([planted_mask(before[:, k], horizontal_speed(joints[:, toe], fps), fps, config)
                          for k, (_, _, _, toe) in enumerate(LEGS)], axis=1)
     lifted = before
+    # nothing above the feet under the floor either (a hand reaching under a low box):
+    # the body rises by that much, the legs then keep the planted feet down
+    under = np.maximum(0.0, -upper_body_low(local, root, motion.skeleton, joints))
+    if under.max() > 1e-3:
+        rise = _smooth_max(under, max(1, int(round(config.fade_s * fps))) | 1)
+        pelvis_lift = rise if pelvis_lift is None else np.maximum(np.asarray(pelvis_lift, np.float64), rise)
     if pelvis_lift is not None:
         lift = np.asarray(pelvis_lift, dtype=np.float64)
         root[:, 2] += lift
@@ -281,8 +321,9 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
         legs = [j for leg in LEGS for j in leg[:3]]
         local[:, legs] = new_local[:, legs]
     after = sole_heights(local, root, soles)
-    # what IK could not do (a leg stretched straight): move the pelvis by the rest
-    below = np.maximum(0.0, -after.min(1))
+    # what IK could not do (a leg stretched straight; a knee the IK bent through the
+    # floor): move the pelvis by the rest
+    below = np.maximum(0.0, np.maximum(-after.min(1), -upper_body_low(local, root, motion.skeleton)))
     if below.max() > 1e-3:
         root[:, 2] += _smooth_max(below, max(1, int(round(config.fade_s * fps))) | 1)
         after = sole_heights(local, root, soles)

@@ -114,3 +114,15 @@ def test_a_body_sunk_into_its_seat_is_lifted_onto_it():
     lift = generated("lift")
     assert np.array_equal(finish_motion(lift, "lift", box.vertices, box.faces, settle_seat=True).motion.root_translation[:, 2],
                           finish_feet(lift).motion.root_translation[:, 2])
+
+
+def test_nothing_above_the_legs_goes_under_the_floor():
+    """A hand reaching under the floor (a low box) lifts the body, the legs keep the feet."""
+    from core.generate.feet import upper_body_low
+
+    m = generated("lift")
+    sunk = Motion(m.rotations, m.root_translation - [0.0, 0.0, 0.15], m.skeleton, m.fps)
+    assert upper_body_low(sunk.rotation_matrices(), sunk.root_translation, sunk.skeleton).min() < -0.05
+    out = finish_feet(sunk)
+    assert upper_body_low(out.motion.rotation_matrices(), out.motion.root_translation, out.motion.skeleton).min() > -0.01
+    assert out.soles_after.min() > -0.001
