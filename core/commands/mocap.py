@@ -17,14 +17,20 @@ def add_parser(sub) -> None:
     p.add_argument("--out", type=Path, metavar="OUT.npz", help="output file for --convert")
     p.add_argument("--approach-durations", action="store_true",
                    help="measure the median sit/lift interaction duration, the N_A of the penetration metric")
-    p.set_defaults(handler=_run)
+    p.set_defaults(handler=_run, usage_error=p.error)
 
 
 def _run(args: argparse.Namespace) -> int:
     if args.convert is not None:
         if args.out is None:
-            print("error: --convert needs --out OUT.npz", file=sys.stderr)
-            return 2
+            args.usage_error("--convert needs --out OUT.npz")
+        out = args.out.resolve()
+        if out == args.convert.resolve():
+            args.usage_error(f"--out {args.out} is the input BVH: writing there would overwrite it; name another file")
+        if args.out.is_dir():
+            args.usage_error(f"--out {args.out} is a folder: name a file")
+        if not out.parent.is_dir():
+            args.usage_error(f"--out {args.out}: the folder {out.parent} does not exist")
         return convert_one(args.convert, args.out)
     if args.approach_durations:
         from core.factory.mocap.cached_set import load_mocap_dataset

@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.errors import MotionFormatError
 from core.motion.motion import Motion
 from core.rotations import quat_slerp
+
+# No motion anyone animates lasts longer: a file that asks for more (a BVH "Frame Time:
+# 1e9") would ask for terabytes here.
+MAX_RESAMPLED_FRAMES = 1_000_000  # 9 hours at 30 fps
 
 
 def resample(motion: Motion, fps: float) -> Motion:
@@ -20,7 +25,12 @@ def resample(motion: Motion, fps: float) -> Motion:
         raise ValueError(f"fps must be positive, got {fps}")
     if abs(fps - motion.fps) < 1e-9:
         return motion
-    count = int(np.floor(motion.duration * fps + 1e-6)) + 1
+    seconds = motion.duration
+    if not np.isfinite(seconds) or seconds * fps + 1 > MAX_RESAMPLED_FRAMES:
+        raise MotionFormatError(
+            f"the motion lasts {seconds:.3g} s ({motion.num_frames} frames at {motion.fps:g} fps): at {fps:g} fps that is "
+            f"over {MAX_RESAMPLED_FRAMES:,} frames. Is its frame time (the BVH 'Frame Time') right?")
+    count = int(np.floor(seconds * fps + 1e-6)) + 1
     times = np.arange(count) / fps
     source = times * motion.fps
     lower = np.clip(np.floor(source + 1e-9).astype(np.int64), 0, motion.num_frames - 1)

@@ -138,3 +138,37 @@ def test_eval_refuses_bad_input(case, files, capsys):
     got, text = _run([a.format(tmp=str(files)) for a in argv], capsys)
     assert got == code, text[-1500:]
     assert message in text and "Traceback" not in text
+
+
+@pytest.fixture
+def bvh_files(tmp_path, cmu_dir):
+    text = (cmu_dir / "sit" / "13_01.bvh").read_text()
+    good = tmp_path / "13_01.bvh"
+    good.write_text(text)
+    lines = text.splitlines()
+    at = next(i for i, line in enumerate(lines) if line.strip().lower().startswith("frame time"))
+    slow = tmp_path / "slow.bvh"
+    slow.write_text("\n".join(lines[:at] + ["Frame Time: 1e9"] + lines[at + 1:]) + "\n")
+    (tmp_path / "out").mkdir()
+    return tmp_path
+
+
+MOCAP_CASES = [
+    ("convert-out-missing-folder", ["{tmp}/13_01.bvh", "{tmp}/nowhere/m.npz"], 2, "does not exist"),
+    ("convert-out-is-input", ["{tmp}/13_01.bvh", "{tmp}/13_01.bvh"], 2, "would overwrite it"),
+    ("convert-out-is-folder", ["{tmp}/13_01.bvh", "{tmp}/out"], 2, "is a folder"),
+    ("convert-input-missing", ["{tmp}/missing.bvh", "{tmp}/m.npz"], 1, "missing.bvh"),
+    ("convert-frame-time-huge", ["{tmp}/slow.bvh", "{tmp}/m.npz"], 1, "Frame Time"),
+]
+
+
+@pytest.mark.parametrize("case", MOCAP_CASES, ids=[c[0] for c in MOCAP_CASES])
+def test_mocap_convert_refuses_bad_input_and_writes_nothing(case, bvh_files, capsys):
+    _, (source, out), code, message = case
+    before = {p.name: p.read_bytes() for p in bvh_files.glob("*.bvh")}
+    got, text = _run(["mocap", "--convert", source.format(tmp=bvh_files), "--out", out.format(tmp=bvh_files)],
+                     capsys)
+    assert got == code, text[-1500:]
+    assert message in text and "Traceback" not in text, text[-1500:]
+    assert not (bvh_files / "m.npz").exists() and list((bvh_files / "out").iterdir()) == []
+    assert {p.name: p.read_bytes() for p in bvh_files.glob("*.bvh")} == before

@@ -219,3 +219,16 @@ def test_motion_rejects_nan_and_bad_shapes():
         Motion(bad, m.root_translation, m.skeleton)
     with pytest.raises(MotionFormatError):
         Motion(m.rotations[:, :21], m.root_translation, m.skeleton)
+
+
+def test_resampling_refuses_a_motion_that_would_not_fit_in_memory():
+    from core.errors import MotionFormatError
+    from core.motion.motion import Motion
+    from core.motion.resample import resample
+    from core.skeleton import Skeleton
+
+    rot = np.zeros((3, 22, 4))
+    rot[..., 0] = 1.0
+    slow = Motion(rot, np.zeros((3, 3)), Skeleton.template(), fps=1e-9)  # a BVH "Frame Time: 1e9"
+    with pytest.raises(MotionFormatError, match="Frame Time"):
+        resample(slow, 30.0)

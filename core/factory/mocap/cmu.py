@@ -193,11 +193,17 @@ def estimate_floor(joints: np.ndarray, fps: float) -> tuple[float, float]:
     return floor, gap
 
 
+MIN_FRAME_TIME_S, MAX_FRAME_TIME_S = 1 / 1000, 1.0  # frame rates a capture is recorded at: 1-1000 fps
+
+
 def load_cmu_clip(mocap_dir: str | os.PathLike, info: ClipInfo) -> MocapClip:
     """Load and check one clip. Raises MocapError (or BVHError) with the reason."""
     bvh = read_bvh(Path(mocap_dir) / info.path)
     if bvh.values.shape[0] < 2:
         raise MocapError("fewer than 2 frames")
+    if not MIN_FRAME_TIME_S <= bvh.frame_time <= MAX_FRAME_TIME_S:
+        raise MocapError(f"its Frame Time is {bvh.frame_time:g} s ({bvh.fps:.3g} fps): motion capture is recorded at "
+                         f"{1 / MAX_FRAME_TIME_S:g}-{1 / MIN_FRAME_TIME_S:g} fps; is the header right?")
     seconds = bvh.values.shape[0] / bvh.fps
     if seconds < MIN_CLIP_SECONDS:
         raise MocapError(f"clip is only {seconds:.2f} s long (need {MIN_CLIP_SECONDS:.0f} s)")
