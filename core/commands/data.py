@@ -87,6 +87,8 @@ def _run(args: argparse.Namespace) -> int:
     from core.factory.rollout.dataset import DatasetConfig, merge, rollout_config, run_units
 
     if args.merge:
+        if not args.out.is_dir():
+            raise InputError(f"--merge --out {args.out}: no such dataset folder")
         summary = merge(args.out)
         print(f"{args.out}: {'complete' if summary['complete'] else 'INCOMPLETE'}; sequences {summary['sequences']}; "
               f"missing units {summary['missing_units'][:20]}")

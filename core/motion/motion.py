@@ -112,6 +112,9 @@ def save_motion_npz(path: str | os.PathLike, motion: Motion, **extra: np.ndarray
     os.replace(tmp, path)
 
 
+MAX_FILE_FRAMES = 1_000_000  # a motion file longer than this is no animation (9 hours at 30 fps)
+
+
 def load_motion_npz(path: str | os.PathLike) -> tuple[Motion, dict[str, np.ndarray]]:
     """Read a motion file. Returns the motion and a dict of the file's other arrays.
 
@@ -129,15 +132,32 @@ def load_motion_npz(path: str | os.PathLike) -> tuple[Motion, dict[str, np.ndarr
     names = arrays.get("joint_names")
     if names is not None and tuple(str(n) for n in names) != JOINT_NAMES:
         raise MotionFormatError(f"motion file {os.fspath(path)!r} is not on the 22-joint skeleton")
+    where = f"motion file {os.fspath(path)!r}"
+    rotations = np.asarray(arrays["rotations"])
+    if rotations.ndim != 3 or rotations.shape[1:] != (NUM_JOINTS, 4) or rotations.shape[0] < 1:
+        raise MotionFormatError(f"{where}: rotations must be (frames >= 1, {NUM_JOINTS}, 4), got {rotations.shape}")
+    if len(rotations) > MAX_FILE_FRAMES:
+        raise MotionFormatError(f"{where} has {len(rotations):,} frames; at most {MAX_FILE_FRAMES:,} are read")
+    norms = np.linalg.norm(np.asarray(rotations, np.float64), axis=-1)
+    if not np.isfinite(norms).all() or (norms < 1e-6).any():
+        raise MotionFormatError(f"{where}: its rotations hold NaN, inf or all-zero quaternions (w, x, y, z)")
     if "offsets" in arrays:
-        skeleton = Skeleton(arrays["offsets"])
+        offsets = np.asarray(arrays["offsets"])
+        if offsets.shape != (NUM_JOINTS, 3) or not np.isfinite(offsets.astype(np.float64)).all():
+            raise MotionFormatError(f"{where}: offsets must be ({NUM_JOINTS}, 3) finite metres, got shape {offsets.shape}")
+        skeleton = Skeleton(offsets)
     elif "joints" in arrays:
         from core.motion.offsets import skeleton_from_posed_joints
 
         skeleton = skeleton_from_posed_joints(arrays["joints"][0], arrays["rotations"][0])
     else:
         raise MotionFormatError(f"motion file {os.fspath(path)!r} has neither 'offsets' nor 'joints'")
-    fps = float(arrays.get("fps", 30.0))
+    try:
+        fps = float(arrays.get("fps", 30.0))
+    except (TypeError, ValueError) as exc:
+        raise MotionFormatError(f"{where}: fps is not a number") from exc
+    if not (np.isfinite(fps) and 0 < fps <= 1000):
+        raise MotionFormatError(f"{where}: fps must be in (0, 1000], got {fps}")
     motion = Motion(arrays["rotations"], arrays["root_translation"], skeleton, fps)
     own = {"joints", "joint_names", "parents", "fps", "rotations", "root_translation", "offsets"}
     return motion, {k: v for k, v in arrays.items() if k not in own}

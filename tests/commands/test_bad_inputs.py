@@ -172,3 +172,51 @@ def test_mocap_convert_refuses_bad_input_and_writes_nothing(case, bvh_files, cap
     assert message in text and "Traceback" not in text, text[-1500:]
     assert not (bvh_files / "m.npz").exists() and list((bvh_files / "out").iterdir()) == []
     assert {p.name: p.read_bytes() for p in bvh_files.glob("*.bvh")} == before
+
+
+@pytest.fixture
+def motion_files(files):
+    from core.generate import GenerationRequest, generate_interaction
+    from core.motion.motion import save_motion_npz
+
+    chair = make_object("chair", 0)
+    res = generate_interaction(GenerationRequest("sit", np.asarray(chair.vertices) + [0.0, 2.0, 0.0], chair.faces,
+                                                 num_samples=1, steps=2, finish_feet=False))
+    save_motion_npz(files / "m_ok.npz", res.best_motion)
+    d = dict(np.load(files / "m_ok.npz"))
+    bad = {
+        "offsets_shape": {"offsets": d["offsets"][:10]},
+        "offsets_nan": {"offsets": d["offsets"] * np.nan},
+        "no_frames": {"joints": d["joints"][:0], "rotations": d["rotations"][:0], "root_translation": d["root_translation"][:0]},
+        "zero_quaternions": {"rotations": d["rotations"] * 0},
+        "fps_nan": {"fps": np.float64("nan")},
+    }
+    for name, change in bad.items():
+        np.savez(files / f"m_{name}.npz", **{**d, **change})
+    (files / "m_garbage.npz").write_bytes(b"PK\x03\x04 not really a zip")
+    return files
+
+
+METRICS_CASES = [
+    ("offsets_shape", "offsets must be (22, 3)"),
+    ("offsets_nan", "offsets must be (22, 3) finite"),
+    ("no_frames", "frames >= 1"),
+    ("zero_quaternions", "all-zero quaternions"),
+    ("fps_nan", "fps must be"),
+    ("garbage", "cannot read motion file"),
+]
+
+
+@pytest.mark.parametrize("name, message", METRICS_CASES, ids=[c[0] for c in METRICS_CASES])
+def test_metrics_refuses_a_bad_motion_file(name, message, motion_files, capsys):
+    path = motion_files / f"m_{name}.npz"
+    before = path.read_bytes()
+    got, text = _run(["metrics", "--motion", str(path), "--mesh", str(motion_files / "chair.obj"), "--action", "sit"],
+                     capsys)
+    assert got == 1 and message in text and "Traceback" not in text, text[-1500:]
+    assert path.read_bytes() == before
+
+
+def test_data_merge_on_a_missing_folder_says_so(files, capsys):
+    got, text = _run(["data", "--merge", "--out", str(files / "no_dataset")], capsys)
+    assert got == 1 and "no such dataset folder" in text and not (files / "no_dataset").exists(), text[-1000:]
