@@ -90,6 +90,15 @@ class BodyShape:
 
         return Skeleton(offsets_from_rest_joints(self.rest_joints))
 
+    def part(self, joints, min_weight: float = 0.5, outside: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(vertices (S, 3), weights (S, 22), rest_joints (22, 3)) of the vertices skinned
+        at least ``min_weight`` to ``joints`` (with ``outside``: less than that), ready
+        for ``core.body.skinning.skin``."""
+        mask = self.weights[:, list(joints)].sum(1) >= min_weight
+        if outside:
+            mask = ~mask
+        return self.vertices[mask], self.weights[mask], self.rest_joints
+
     def adapted_to(self, skeleton: Skeleton) -> "BodyShape":
         """This body re-fitted to another skeleton (see ``core.body.adapt``)."""
         from core.body.adapt import adapt_rest_body

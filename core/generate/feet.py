@@ -29,7 +29,6 @@ returns (``GenerationRequest.finish_feet``) and by the add-on's Clean Up Feet:
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,7 +49,6 @@ UPPER_STRIDE = 2         # every 2nd vertex of the body above the feet checked a
 NEAR_FLOOR_M = 0.15      # ... in the frames where a joint other than the feet's is this low
 FOOT_WEIGHT = 0.5        # ... and at least this much skinned to the foot's ankle and toe
 
-
 @dataclass(frozen=True)
 class FootContactConfig:
     """Planted detection on the sole's height above the floor (m) and the toe's
@@ -65,14 +63,12 @@ class FootContactConfig:
     min_span_s: float = 0.1
     fade_s: float = 0.1
 
-
 @dataclass(frozen=True)
 class FinishedFeet:
     motion: Motion            # the finished motion
     contacts: np.ndarray      # (F, 2) bool planted frames (left, right)
     soles_before: np.ndarray  # (F, 2) lowest sole height per foot before, m
     soles_after: np.ndarray   # (F, 2) ... after
-
 
 @dataclass(frozen=True)
 class SolePoints:
@@ -81,28 +77,16 @@ class SolePoints:
 
     feet: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
-
-@functools.lru_cache(maxsize=16)
-def _sole_points_cached(offsets_bytes: bytes) -> SolePoints:
-    skeleton = Skeleton(np.frombuffer(offsets_bytes, dtype=np.float64).reshape(22, 3).copy())
+def sole_points(skeleton: Skeleton) -> SolePoints:
+    """The sole vertices of the default body fitted to ``skeleton`` (the body is cached
+    per skeleton by ``load_body_shape``)."""
     body = load_body_shape(DEFAULT_SHAPE, skeleton)
     feet = []
     for _, _, ankle, toe in LEGS:
-        on_foot = body.weights[:, ankle] + body.weights[:, toe] >= FOOT_WEIGHT
-        low = body.vertices[on_foot, 2].min()
-        sole = on_foot & (body.vertices[:, 2] <= low + SOLE_BAND_M)
-        feet.append((body.vertices[sole], body.weights[sole], body.rest_joints))
+        rest, weights, rest_joints = body.part((ankle, toe), FOOT_WEIGHT)
+        sole = rest[:, 2] <= rest[:, 2].min() + SOLE_BAND_M
+        feet.append((rest[sole], weights[sole], rest_joints))
     return SolePoints(tuple(feet))
-
-
-@functools.lru_cache(maxsize=16)
-def _upper_body_cached(offsets_bytes: bytes):
-    skeleton = Skeleton(np.frombuffer(offsets_bytes, dtype=np.float64).reshape(22, 3).copy())
-    body = load_body_shape(DEFAULT_SHAPE, skeleton)
-    feet = [j for leg in LEGS for j in leg[2:]]
-    upper = np.flatnonzero(body.weights[:, feet].sum(1) < 0.5)[::UPPER_STRIDE]
-    return body.vertices[upper], body.weights[upper], body.rest_joints
-
 
 def upper_body_low(local_rotations: np.ndarray, root: np.ndarray, skeleton: Skeleton,
                    joints: np.ndarray | None = None) -> np.ndarray:
@@ -118,17 +102,13 @@ def upper_body_low(local_rotations: np.ndarray, root: np.ndarray, skeleton: Skel
     low = joints[:, others, 2].min(1)
     near = np.flatnonzero(low < NEAR_FLOOR_M)
     if len(near):
-        rest, weights, rest_joints = _upper_body_cached(np.ascontiguousarray(skeleton.offsets, np.float64).tobytes())
-        vertices, _ = skin(rest, weights, rest_joints, local_rotations[near], root[near])
+        rest, weights, rest_joints = load_body_shape(DEFAULT_SHAPE, skeleton).part(
+            [j for leg in LEGS for j in leg[2:]], outside=True)
+        step = slice(None, None, UPPER_STRIDE)
+        vertices, _ = skin(rest[step], weights[step], rest_joints, local_rotations[near], root[near])
         low = low.copy()
         low[near] = vertices[..., 2].amin(-1).numpy()
     return low
-
-
-def sole_points(skeleton: Skeleton) -> SolePoints:
-    """The sole vertices of the default body fitted to ``skeleton`` (cached)."""
-    return _sole_points_cached(np.ascontiguousarray(skeleton.offsets, dtype=np.float64).tobytes())
-
 
 def sole_heights(local_rotations: np.ndarray, root: np.ndarray, soles: SolePoints) -> np.ndarray:
     """(F, 22, 3, 3) local rotations, (F, 3) root -> (F, 2) the lowest sole point's height
@@ -139,20 +119,17 @@ def sole_heights(local_rotations: np.ndarray, root: np.ndarray, soles: SolePoint
         out.append(vertices[..., 2].amin(-1).numpy())
     return np.stack(out, axis=-1)
 
-
 def horizontal_speed(points: np.ndarray, fps: float) -> np.ndarray:
     """(F, 3) positions -> (F,) horizontal speed in m/s (central differences)."""
     if len(points) < 2:
         return np.zeros(len(points))
     return np.linalg.norm(np.gradient(points[:, :2], axis=0), axis=-1) * fps
 
-
 def spans(mask: np.ndarray) -> list[tuple[int, int]]:
     """(F,) bool -> [(start, stop)] of the runs of True (stop exclusive)."""
     m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
     edges = np.flatnonzero(m[1:] != m[:-1])
     return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
-
 
 def planted_mask(height: np.ndarray, speed: np.ndarray, fps: float,
                  config: FootContactConfig = FootContactConfig()) -> np.ndarray:
@@ -172,11 +149,9 @@ def planted_mask(height: np.ndarray, speed: np.ndarray, fps: float,
             planted[a:b] = False
     return planted
 
-
 def _fade(n: int) -> np.ndarray:
     """(n,) weights falling linearly from nearly 1 to nearly 0 (never reaching either)."""
     return 1.0 - np.arange(1, n + 1) / (n + 1)
-
 
 def foot_shifts(toes: np.ndarray, soles: np.ndarray, contacts: np.ndarray, fps: float,
                 config: FootContactConfig = FootContactConfig()) -> np.ndarray:
@@ -208,17 +183,14 @@ def foot_shifts(toes: np.ndarray, soles: np.ndarray, contacts: np.ndarray, fps: 
         shifts[:, k, 2] = np.maximum(shifts[:, k, 2], -soles[:, k])
     return shifts
 
-
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
-
 
 def _plane_frame(along: np.ndarray, normal: np.ndarray) -> np.ndarray:
     """(N, 3, 3) orthonormal frames with columns (along, normal x along, normal)."""
     x = _unit(along)
     z = _unit(normal)
     return np.stack([x, np.cross(z, x), z], axis=-1)
-
 
 def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np.ndarray,
                 pole_hint: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -252,14 +224,12 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np
         _plane_frame(ankle - knee, old_normal), -1, -2)
     return new_knee, new_ankle, r_thigh, r_shin
 
-
 def _local_from_world(world_rot: np.ndarray) -> np.ndarray:
     """(F, 22, 3, 3) world rotations -> local (parent^T world)."""
     local = world_rot.copy()
     for j in range(1, 22):
         local[:, j] = np.swapaxes(world_rot[:, PARENTS[j]], -1, -2) @ world_rot[:, j]
     return local
-
 
 def _smooth_max(x: np.ndarray, width: int) -> np.ndarray:
     """(F,) -> (F,) a running maximum over ``width`` frames, then a box average: smooth,
@@ -271,7 +241,6 @@ def _smooth_max(x: np.ndarray, width: int) -> np.ndarray:
     m = np.array([padded[i:i + width].max() for i in range(len(x))])
     padded = np.pad(m, pad, mode="edge")
     return np.convolve(padded, np.ones(width) / width, mode="valid")[:len(x)]
-
 
 def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
                 pelvis_lift: np.ndarray | None = None) -> FinishedFeet:
@@ -330,7 +299,6 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
     rotations = quat_from_matrix(local)
     finished = Motion(rotations, root, motion.skeleton, fps)
     return FinishedFeet(finished, contacts, before, after)
-
 
 def planted_slide_cm_per_frame(joints: np.ndarray, contacts: np.ndarray, fps: float) -> float:
     """Mean horizontal slide of the planted toes, centimetres per frame at 30 fps.

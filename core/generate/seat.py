@@ -6,18 +6,16 @@ real seated CMU anchors sit 8-28 cm above theirs. The field learned the seat's h
 a few centimetres only, and the contact ranking asks for touching, not for resting.
 
 This pass measures, in the last frame, how far the seat's top surface lies above the
-body's buttocks and thighs that are inside the object (the vertices skinned to the pelvis
-and the thighs), from up-facing surface samples of the object (a height field: the
-highest up-facing surface over each body point, within ``REACH_M`` above it -- a
-backrest or an armrest faces sideways and does not count), and lifts the pelvis by that
-much, eased in over the last
-``blend_s`` seconds. The feet's pass then puts the feet back on the floor by leg IK
+body's buttocks that are inside the object (the vertices skinned to the pelvis; a thigh
+across the seat's edge is the pose's, not a sinking body), from up-facing surface samples
+of the object (a height field: the highest up-facing surface over each body point,
+within ``REACH_M`` above it -- a backrest or an armrest faces sideways and does not
+count), and lifts the pelvis by that much, eased in over the last ``blend_s`` seconds.
+An option, off by default: see ``finish.py`` for what it measured. The feet's pass then puts the feet back on the floor by leg IK
 (``feet.py``: contacts are found before the lift).
 """
 
 from __future__ import annotations
-
-import functools
 
 import numpy as np
 import scipy.spatial
@@ -27,23 +25,14 @@ from core.geometry.mesh_distance import MeshQuery
 from core.body.template import DEFAULT_SHAPE, load_body_shape
 from core.motion.motion import Motion
 from core.objects.point_cloud import face_areas, points_from_barycentric, sample_surface
-from core.skeleton import JOINT_INDEX, Skeleton
+from core.skeleton import JOINT_INDEX
 
 SEAT_JOINTS = ("pelvis",)   # the buttocks (a thigh across the seat's edge is the pose's, not a sinking body)
 REACH_M = 0.25        # a seat top this far above a body point at most (else it is not under it)
 RADIUS_M = 0.03       # up-facing samples this close (horizontally) to a body point lie under it
 UP = 0.7              # a face whose normal's z is over this faces up
 TOP_POINTS = 4000
-ITERATIONS = 1        # lifts measured again until no seat point is inside
-
-
-@functools.lru_cache(maxsize=16)
-def _seat_vertices(offsets_bytes: bytes):
-    skeleton = Skeleton(np.frombuffer(offsets_bytes, dtype=np.float64).reshape(22, 3).copy())
-    body = load_body_shape(DEFAULT_SHAPE, skeleton)
-    joints = [JOINT_INDEX[j] for j in SEAT_JOINTS]
-    mask = body.weights[:, joints].sum(1) >= 0.5
-    return body.vertices[mask], body.weights[mask], body.rest_joints
+MIN_DEPTH_M = 0.002   # shallower than this is resting on the seat
 
 
 def up_facing_points(vertices: np.ndarray, faces: np.ndarray, count: int = TOP_POINTS) -> np.ndarray:
@@ -67,7 +56,8 @@ def seat_depth(motion: Motion, tops: np.ndarray, inside=None, frame: int = -1) -
     (``MeshQuery.contains``); None counts every point under a top as inside."""
     if len(tops) == 0:
         return 0.0
-    rest, weights, rest_joints = _seat_vertices(np.ascontiguousarray(motion.skeleton.offsets, np.float64).tobytes())
+    rest, weights, rest_joints = load_body_shape(DEFAULT_SHAPE, motion.skeleton).part(
+        [JOINT_INDEX[j] for j in SEAT_JOINTS])
     rot = motion.rotation_matrices()[frame]
     body, _ = skin(rest, weights, rest_joints, rot, motion.root_translation[frame])
     body = body.numpy()
@@ -89,15 +79,9 @@ def seat_lift(motion: Motion, vertices: np.ndarray, faces: np.ndarray, blend_s: 
     """(F,) how far to lift the pelvis: the last frame's seat depth, eased in (smoothstep)
     over the last ``blend_s`` seconds, 0 before."""
     query = MeshQuery(np.asarray(vertices, np.float64), np.asarray(faces))
-    tops = up_facing_points(vertices, faces)
-    depth = 0.0
-    for _ in range(ITERATIONS):
-        # a point under a thin seat is not inside it until the body rises into the seat
-        lifted = Motion(motion.rotations, motion.root_translation + [0.0, 0.0, depth], motion.skeleton, motion.fps)
-        more = seat_depth(lifted, tops, query.contains)
-        if more < 0.002:
-            break
-        depth += more
+    depth = seat_depth(motion, up_facing_points(vertices, faces), query.contains)
+    if depth < MIN_DEPTH_M:
+        depth = 0.0
     frames = motion.num_frames
     lift = np.zeros(frames)
     if depth <= 0:
