@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import operators, operators_bone_map, panels, preferences, preview, properties, runtime
+from . import front_overlay, operators, operators_bone_map, panels, preferences, preview, properties, runtime
 
 # One ordered list; unregistered in reverse (property groups before the classes that
 # point at them, panels last).
@@ -47,9 +47,11 @@ def register():
     properties.register_properties()
     runtime.register()  # the state while registered (last job, preview, generator)
     preview.register()  # the viewport draw handler and the load_pre clean-up
+    front_overlay.register()  # the target's front arrow before Generate
 
 
 def unregister():
+    front_overlay.unregister()
     preview.unregister()  # drops the preview data, its timer and handlers: nothing leaks
     runtime.unregister()
     properties.unregister_properties()

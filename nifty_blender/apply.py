@@ -1,7 +1,8 @@
 """Applying a generated motion to a character: with Clean Up Feet, core's finishing pass
 (soles on the floor, planted feet held still), resampled to the scene's frame rate,
-scaled to the character, its feet kept at the motion's heights, retargeted onto the rig
-and keyed as a new Action."""
+scaled to the character, its feet kept at the motion's heights (its own soles where the
+motion's body has its soles: a rig whose mesh reaches further below its foot joints is
+raised by the difference), retargeted onto the rig and keyed as a new Action."""
 
 from __future__ import annotations
 
@@ -45,6 +46,53 @@ def feet_height_correction(char: Character, motion, positions: np.ndarray,
     return np.convolve(padded, kernel, mode="valid")
 
 
+MAX_SOLE_CORRECTION_M = 0.10   # beyond this the "soles" found are not feet (a ground plane, a prop)
+
+
+def rig_sole_depth(char: Character) -> float | None:
+    """How far (m, world) the character's own soles lie below its lowest foot joint at
+    rest: the lowest undeformed vertex, among the meshes its armature deforms, skinned at
+    least half to the bones mapped to the ankles and toes. None when there is no such
+    mesh (a bare armature: nothing to put on the floor but its joints)."""
+    import bpy
+
+    sk = core("skeleton")
+    rig = char.rig
+    feet = [j for j in sk.FOOT_JOINTS if sk.JOINT_NAMES[j] in rig.joint_bone]
+    if not feet:
+        return None
+    names = {rig.bones[rig.joint_bone[sk.JOINT_NAMES[j]]] for j in feet}
+    world = np.asarray(rig.world, dtype=np.float64)
+    joints_z = (rig.joint_rest[feet] @ world[:3, :3].T + world[:3, 3])[:, 2]
+    lowest = None
+    for obj in bpy.data.objects:
+        if obj.type != "MESH" or not any(m.type == "ARMATURE" and m.object == char.obj for m in obj.modifiers):
+            continue
+        groups = {g.index for g in obj.vertex_groups if g.name in names}
+        if not groups:
+            continue
+        m = np.asarray(obj.matrix_world, dtype=np.float64)
+        for v in obj.data.vertices:
+            if sum(g.weight for g in v.groups if g.group in groups) >= 0.5:
+                z = float(m[2, :3] @ np.asarray(v.co) + m[2, 3])
+                lowest = z if lowest is None else min(lowest, z)
+    if lowest is None:
+        return None
+    return float(np.nanmin(joints_z)) - lowest
+
+
+def sole_correction(char: Character, motion) -> float:
+    """Metres to raise the keyed character so that its own soles stand where the motion's
+    body's soles stand (the finishing puts those on the floor): its sole depth less the
+    motion body's (``core.generate.feet.sole_depth``). 0 for the default character, a
+    bare armature, or a depth off by more than ``MAX_SOLE_CORRECTION_M``."""
+    depth = rig_sole_depth(char)
+    if depth is None:
+        return 0.0
+    correction = depth - core("finish").sole_depth(motion.skeleton)
+    return correction if abs(correction) <= MAX_SOLE_CORRECTION_M else 0.0
+
+
 def apply_motion(context, obj, motion, action_name: str, frame_start: int, push_to_nla: bool = False,
                  char: Character | None = None, clean_up_feet: bool = False, finishing=None):
     """Resample ``motion`` (a core Motion, world frame) to the scene's frame rate, retarget
@@ -71,7 +119,8 @@ def apply_motion(context, obj, motion, action_name: str, frame_start: int, push_
     alignment = align_rest(char.rig.joint_rest, np.asarray(motion.skeleton.offsets))
     char = Character(char.obj, char.bone_map, char.rig, alignment, char.bone_lengths)
     rig_pos = rig_joint_positions(char, motion)
-    pelvis = pelvis + feet_height_correction(char, motion, positions, rig_pos)[:, None] * np.array([0.0, 0.0, 1.0])
+    lift = feet_height_correction(char, motion, positions, rig_pos) + sole_correction(char, motion)
+    pelvis = pelvis + lift[:, None] * np.array([0.0, 0.0, 1.0])
     bases, location = pose_bases(char.rig, alignment, world_rot, pelvis)
     action, kept = key_action(obj, char.rig, bases, location, frame_start, action_name, push_to_nla,
                               getattr(char.bone_map, "properties", None))

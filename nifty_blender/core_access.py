@@ -28,6 +28,7 @@ CORE_MODULES: dict[str, str] = {
     "resample": "motion.resample",       # a Motion at the scene's frame rate
     "body": "body",                      # the default character's skinned body
     "library": "objects.library",        # the library chairs, boxes, ...
+    "front": "objects.front",            # the front Auto finds (the panel's arrow)
     "motion_bvh": "io.motion_bvh",       # the one BVH writer (also the CLI's)
 }
 

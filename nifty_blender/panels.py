@@ -27,6 +27,12 @@ class NIFTY_PT_main(bpy.types.Panel):
             t = default_target(context, s)
             col.label(text=f"Using: {t.name}" if t is not None else "Select a mesh", icon="INFO")
         col.prop(s, "object_front")
+        from .front_overlay import front_label
+
+        label = front_label(context)
+        if label:
+            col.label(text=label, icon="FORWARD")
+        col.prop(s, "show_front")
         col = layout.column(align=True)
         col.prop(s, "character")
         arm = default_armature(context, s)

@@ -167,7 +167,7 @@ def data_from_job(context, job, chosen: int | None = None) -> PreviewData:
     result = job.result
     i = job.inputs
     target = bpy.data.objects.get(i.target_name)
-    arrow = front_arrow(target, context.scene.nifty.object_front) if target is not None else None
+    arrow = front_arrow(target, context.scene.nifty.object_front, i.start_xy) if target is not None else None
     best = int(result.best)
     return PreviewData(
         action=i.action, target_name=i.target_name, armature_name=i.armature_name,

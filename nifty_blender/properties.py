@@ -95,6 +95,9 @@ class NiftySceneSettings(bpy.types.PropertyGroup):
                                             "still (leg IK); the body's path and upper body are kept")
     object_front: EnumProperty(name="Front", items=FRONT_ITEMS, default="AUTO",
                                description="Which way the object's front faces (drawn as an arrow)")
+    show_front: BoolProperty(name="Show Front", default=True,
+                             description="Draw the target's front as an arrow in the viewport (for Auto: the "
+                                         "front the generator will find)")
     push_to_nla: BoolProperty(name="Push to NLA", default=False,
                               description="Put the new Action on a new NLA track instead of making it active")
     library_kind: StringProperty(name="Kind", default="chair")

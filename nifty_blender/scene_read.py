@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import bpy
 import numpy as np
 
-from .core_access import input_error, mesh_error
+from .core_access import core, input_error, mesh_error
 
 if TYPE_CHECKING:
     from .rig_math import RigRest
@@ -215,15 +215,50 @@ def front_to_world(obj, front: str) -> str:
     return "+y" if d[1] > 0 else "-y"
 
 
-def front_arrow(obj, front: str) -> tuple[np.ndarray, np.ndarray] | None:
-    """(start, end) of the arrow drawn in the viewport for the object's front, world."""
-    if obj is None or obj.type != "MESH" or front == "AUTO":
+_AUTO_FRONTS: dict = {}   # (object, its placement, its mesh, the start) -> (direction (2,), reason)
+AUTO_REASONS = {"back": "away from its back", "long side": "a long side, towards the character",
+                "facing the person": "the side towards the character"}
+
+
+def auto_front(obj, toward_xy=None) -> tuple[np.ndarray, str] | None:
+    """The front ``--front auto`` finds for ``obj`` (``core.objects.front``: a backrest
+    decides, else the side towards the character): (world xy unit direction, reason), or
+    None for an object without faces. Cached per object, placement, mesh and start, so the
+    panel can ask on every redraw."""
+    if obj is None or obj.type != "MESH":
         return None
-    sign = -1.0 if front.startswith("NEG") else 1.0
-    axis = {"X": 0, "Y": 1}[front[-1]]
+    data = obj.data
+    first = tuple(data.vertices[0].co) if len(data.vertices) else ()
+    key = (obj.name, tuple(map(tuple, obj.matrix_world)), data.name, len(data.vertices), len(data.polygons), first,
+           tuple(m.name for m in obj.modifiers), None if toward_xy is None else tuple(np.round(toward_xy, 2)))
+    if key not in _AUTO_FRONTS:
+        vertices, faces = mesh_world_arrays(obj)
+        if len(faces) == 0:
+            return None
+        found = core("front").estimate_front(vertices, faces, None if toward_xy is None else np.asarray(toward_xy))
+        if len(_AUTO_FRONTS) > 32:
+            _AUTO_FRONTS.clear()
+        _AUTO_FRONTS[key] = (np.asarray(found.direction, dtype=np.float64), found.reason)
+    return _AUTO_FRONTS[key]
+
+
+def front_arrow(obj, front: str, toward_xy=None) -> tuple[np.ndarray, np.ndarray] | None:
+    """(start, end) of the arrow drawn in the viewport for the object's front, world; for
+    Auto, the front the generator will find (``auto_front``; ``toward_xy``: where the
+    character starts)."""
+    if obj is None or obj.type != "MESH":
+        return None
     world = np.array(obj.matrix_world, dtype=np.float64)
-    d = world[:3, axis] * sign
-    d[2] = 0
+    if front == "AUTO":
+        found = auto_front(obj, toward_xy)
+        if found is None:
+            return None
+        d = np.array([found[0][0], found[0][1], 0.0])
+    else:
+        sign = -1.0 if front.startswith("NEG") else 1.0
+        axis = {"X": 0, "Y": 1}[front[-1]]
+        d = world[:3, axis] * sign
+        d[2] = 0
     n = np.linalg.norm(d)
     if n < 1e-9:
         return None

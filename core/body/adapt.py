@@ -25,7 +25,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.skeleton import NUM_JOINTS, PARENTS, Skeleton
+from core.skeleton import JOINT_INDEX, NUM_JOINTS, PARENTS, Skeleton
+
+HIPS = (JOINT_INDEX["left_hip"], JOINT_INDEX["right_hip"])
 
 _MULTI_CHILD_RIDGE = 1e-4  # m^2; child bones are ~1e-2 m^2, so this barely biases the fit
 
@@ -96,9 +98,16 @@ def adapt_rest_body(
     weights = np.asarray(weights, dtype=np.float64)
     rest_joints = np.asarray(rest_joints, dtype=np.float64)
     target = skeleton.rest_positions() + rest_joints[0]
-    maps = bone_maps(rest_joints, target)
+    # The pelvis joint is a convention, not a body part: a CMU skeleton's root lies ~3 cm
+    # below the line of its hips, the template's 1.4 cm above it. The pelvis region is
+    # therefore mapped about the hips' midpoint (where both conventions agree the body is),
+    # not about the pelvis joint: mapped about the joint, the buttocks followed it and sat
+    # 5-9 cm lower under the hips than on the character the user sees.
+    src_anchor, dst_anchor = rest_joints.copy(), target.copy()
+    src_anchor[0], dst_anchor[0] = rest_joints[list(HIPS)].mean(0), target[list(HIPS)].mean(0)
+    maps = bone_maps(src_anchor, dst_anchor)
     # v' = sum_k w_k (J'_k + M_k (v - J_k)), evaluated as one blended affine map per vertex.
-    shift = target - np.einsum("kij,kj->ki", maps, rest_joints)  # (22, 3)
+    shift = dst_anchor - np.einsum("kij,kj->ki", maps, src_anchor)  # (22, 3)
     blended_m = np.einsum("vk,kij->vij", weights, maps)
     blended_t = weights @ shift
     adapted = np.einsum("vij,vj->vi", blended_m, vertices) + blended_t

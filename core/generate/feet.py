@@ -16,8 +16,9 @@ returns (``GenerationRequest.finish_feet``) and by the add-on's Clean Up Feet:
    foot ends, for a span that reaches the last frame: the contact the model aimed for;
    where the character stands, for one that starts the motion; else the span's mean:
    the smallest leg adjustments) and the sole rests on the floor. The shift is faded in
-   before and out after each span while the foot is in the air. In every frame no sole
-   goes below the floor.
+   before and out after each span while the foot is in the air. Between two planted
+   spans a step's swing foot is lifted to clear the floor (``swing_clearance`` at
+   mid-swing: the generated walk shuffles). In every frame no sole goes below the floor.
    Nothing above the feet goes below the floor either (a hand reaching under a low box,
    a knee): the body is raised by that much, smoothly, before the legs are solved.
 4. **Legs.** A two-bone IK of thigh and shin (hip fixed, knee kept in its bending plane)
@@ -62,6 +63,11 @@ class FootContactConfig:
     exit_speed: float = 0.9
     min_span_s: float = 0.1
     fade_s: float = 0.1
+    # a step's swing: the sole at least this high at mid-swing (m), for steps of at
+    # least ``min_step`` (m) that take at most ``max_swing_s``
+    swing_clearance: float = 0.05
+    min_step: float = 0.03
+    max_swing_s: float = 2.0
 
 @dataclass(frozen=True)
 class FinishedFeet:
@@ -87,6 +93,16 @@ def sole_points(skeleton: Skeleton) -> SolePoints:
         sole = rest[:, 2] <= rest[:, 2].min() + SOLE_BAND_M
         feet.append((rest[sole], weights[sole], rest_joints))
     return SolePoints(tuple(feet))
+
+def sole_depth(skeleton: Skeleton) -> float:
+    """How far (m) the default body's soles lie below its lowest foot joint at rest (the
+    toe joint stands ~3 cm over the sole): the finished motion puts the soles on the
+    floor, so a character keyed from it must put its own soles there, not its joints."""
+    from core.skeleton import FOOT_JOINTS
+
+    rest_joints = load_body_shape(DEFAULT_SHAPE, skeleton).rest_joints
+    lowest_sole = min(float(rest[:, 2].min()) for rest, _, _ in sole_points(skeleton).feet)
+    return float(rest_joints[list(FOOT_JOINTS), 2].min()) - lowest_sole
 
 def upper_body_low(local_rotations: np.ndarray, root: np.ndarray, skeleton: Skeleton,
                    joints: np.ndarray | None = None) -> np.ndarray:
@@ -153,6 +169,22 @@ def _fade(n: int) -> np.ndarray:
     """(n,) weights falling linearly from nearly 1 to nearly 0 (never reaching either)."""
     return 1.0 - np.arange(1, n + 1) / (n + 1)
 
+def _lift_swing(shift: np.ndarray, soles: np.ndarray, lift_off: np.ndarray, touch_down: np.ndarray, fps: float,
+                config: FootContactConfig) -> None:
+    """A step's swing lifts the foot: between two planted spans that lie ``min_step`` apart,
+    the sole keeps at least ``swing_clearance * sin(pi t)`` over the floor (t from 0 at
+    lift-off to 1 at touch-down), in place. The generated walk shuffles (its swing foot
+    barely leaves the floor, measured: the sole under 2.5 cm while moving at 4-7 cm per
+    frame, where real CMU walking keeps it there at 0.14): no holding of planted feet
+    repairs that. shift: (n, 3) the swing frames' shifts; soles: (n,) their sole heights."""
+    n = len(shift)
+    if n < 2 or n > config.max_swing_s * fps or np.hypot(*(touch_down - lift_off)) < config.min_step:
+        return
+    t = np.arange(1, n + 1) / (n + 1)
+    floor = config.swing_clearance * np.sin(np.pi * t)
+    shift[:, 2] += np.maximum(0.0, floor - (soles + shift[:, 2]))
+
+
 def foot_shifts(toes: np.ndarray, soles: np.ndarray, contacts: np.ndarray, fps: float,
                 config: FootContactConfig = FootContactConfig()) -> np.ndarray:
     """(F, 2, 3) how far each foot must move (see the module docstring, step 3).
@@ -179,6 +211,8 @@ def foot_shifts(toes: np.ndarray, soles: np.ndarray, contacts: np.ndarray, fps: 
             shifts[a - n_in:a, k] += _fade(n_in)[::-1, None] * span[0]
         for a, b, span in held:  # inside a span its own shift holds, whatever fades overlap it
             shifts[a:b, k] = span
+        for (_, b, before), (a, _, after) in zip(held, held[1:]):
+            _lift_swing(shifts[b:a, k], soles[b:a, k], xy[b - 1] + before[-1, :2], xy[a] + after[0, :2], fps, config)
         # no sole below the floor, planted or not
         shifts[:, k, 2] = np.maximum(shifts[:, k, 2], -soles[:, k])
     return shifts

@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.generate.feet import FinishedFeet, finish_feet
+from core.generate.feet import FinishedFeet, finish_feet, sole_depth  # noqa: F401  (sole_depth: the add-on's keying)
 from core.generate.seat import seat_lift
 from core.motion.motion import Motion
 
 
 def finish_motion(motion: Motion, action: str, vertices: np.ndarray, faces: np.ndarray,
-                  settle_seat: bool = False) -> FinishedFeet:
+                  settle_seat: bool = True) -> FinishedFeet:
     """motion: world frame (any frame rate); vertices (V, 3) world, faces (T, 3): the object."""
     if action != "sit" or not settle_seat:
         return finish_feet(motion)

@@ -1,18 +1,30 @@
-"""Settling a sit on its seat: the body lifted out of the seat it sank into.
+"""Settling a sit on its seat: the buttocks put on the seat's top surface.
 
-The guided model reaches the seat, but its last poses often sink into it: measured on
-the keyed character, the pelvis joint ended a median 2 cm *below* the seat's top, where
-real seated CMU anchors sit 8-28 cm above theirs. The field learned the seat's height to
-a few centimetres only, and the contact ranking asks for touching, not for resting.
+The guided model reaches the seat, but its last poses often sink into it or hover over
+it: measured on 40 library sit scenes (core's body, the path's best candidate), the
+buttocks ended 2-5 cm inside chairs and low stools, and on the seats taller than the
+training anchors (tables, bar stools, big yoga balls: tops of 0.62-0.78 m) the pelvis
+ended 10-32 cm *under* the seat's top, the body through it. The field learned seat
+heights to a few centimetres, and only those it saw.
 
-This pass measures, in the last frame, how far the seat's top surface lies above the
-body's buttocks that are inside the object (the vertices skinned to the pelvis; a thigh
-across the seat's edge is the pose's, not a sinking body), from up-facing surface samples
-of the object (a height field: the highest up-facing surface over each body point,
-within ``REACH_M`` above it -- a backrest or an armrest faces sideways and does not
-count), and lifts the pelvis by that much, eased in over the last ``blend_s`` seconds.
-An option, off by default: see ``finish.py`` for what it measured. The feet's pass then puts the feet back on the floor by leg IK
-(``feet.py``: contacts are found before the lift).
+This pass reads the seat from the mesh, not from the model:
+
+* **The seat under the buttocks**: up-facing surface samples of the object (faces whose
+  normal points up: a backrest or the sides of a cushion do not count), looked up under
+  the central buttock vertices (skinned to the pelvis, below the hips, within
+  ``LATERAL_M`` of the body's mid-plane: an armrest beside the hips is not the seat).
+  Per vertex the nearest top within ``UP_M`` above it (a body sunk through a table's
+  top) or ``DOWN_M`` below it (a body hovering over a low stool); per frame the lift is
+  the ``PERCENTILE``-th of those (a vertex over the seat's edge does not decide).
+* **When**: from the sit's onset (the last frame the pelvis is within ``ONSET_DROP_M`` of
+  its first height) to the end, the last frame's lift eased in (smoothstep), and in no
+  frame of that window less than that frame's own depth into the seat (the body never
+  goes through the seat on its way down).
+* **The legs**: the feet's pass (``feet.py``) then keeps the planted feet on the floor
+  by leg IK; on a seat too tall for the legs they reach as far as they can (a bar
+  stool's sitter with straight legs).
+
+The pelvis moves vertically only: where the body goes and how it faces are the model's.
 """
 
 from __future__ import annotations
@@ -21,24 +33,30 @@ import numpy as np
 import scipy.spatial
 
 from core.body.skinning import skin
-from core.geometry.mesh_distance import MeshQuery
 from core.body.template import DEFAULT_SHAPE, load_body_shape
 from core.motion.motion import Motion
 from core.objects.point_cloud import face_areas, points_from_barycentric, sample_surface
 from core.skeleton import JOINT_INDEX
 
-SEAT_JOINTS = ("pelvis",)   # the buttocks (a thigh across the seat's edge is the pose's, not a sinking body)
-REACH_M = 0.25        # a seat top this far above a body point at most (else it is not under it)
-RADIUS_M = 0.03       # up-facing samples this close (horizontally) to a body point lie under it
+PELVIS = JOINT_INDEX["pelvis"]
+UP_M = 0.40           # a seat top this far above a buttock vertex at most (a body through a table top)
+DOWN_M = 0.15         # ... or this far below it (a body hovering over a low stool)
+RADIUS_M = 0.03       # up-facing samples this close (horizontally) to a vertex lie under it
+LATERAL_M = 0.10      # buttock vertices within this of the body's mid-plane (not over an armrest)
+PERCENTILE = 90.0     # the lift that puts this share of the buttock vertices on or over the seat
+MIN_COVER = 0.2       # a seat is under the buttocks when at least this share has a top under it
+ONSET_DROP_M = 0.03   # the sit starts when the pelvis leaves its first height by this much
 UP = 0.7              # a face whose normal's z is over this faces up
-TOP_POINTS = 4000
-MIN_DEPTH_M = 0.002   # shallower than this is resting on the seat
+TOP_POINTS = 6000
+SMOOTH_FRAMES = 5
 
 
 def up_facing_points(vertices: np.ndarray, faces: np.ndarray, count: int = TOP_POINTS) -> np.ndarray:
     """(count, 3) seeded samples of the object's up-facing surface (world), or (0, 3)."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
+    if len(f) == 0:
+        return np.zeros((0, 3))
     tri = v[f]
     normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     area = face_areas(v, f)
@@ -49,43 +67,68 @@ def up_facing_points(vertices: np.ndarray, faces: np.ndarray, count: int = TOP_P
     return points_from_barycentric(v, f, face, bary)
 
 
-def seat_depth(motion: Motion, tops: np.ndarray, inside=None, frame: int = -1) -> float:
-    """How far (m) the seat's top lies above the deepest seat-contact body point that is
-    inside the object in ``frame``: the lift that puts the body on the surface (0 when
-    none is inside). ``inside``: (N, 3) -> (N,) bool, the object's inside test
-    (``MeshQuery.contains``); None counts every point under a top as inside."""
-    if len(tops) == 0:
-        return 0.0
-    rest, weights, rest_joints = load_body_shape(DEFAULT_SHAPE, motion.skeleton).part(
-        [JOINT_INDEX[j] for j in SEAT_JOINTS])
-    rot = motion.rotation_matrices()[frame]
-    body, _ = skin(rest, weights, rest_joints, rot, motion.root_translation[frame])
-    body = body.numpy()
-    tree = scipy.spatial.cKDTree(tops[:, :2])
-    under = np.zeros(len(body))
-    for i, near in enumerate(tree.query_ball_point(body[:, :2], RADIUS_M)):
-        if near:
-            above = tops[near, 2] - body[i, 2]
-            above = above[(above > 0) & (above <= REACH_M)]
-            under[i] = above.max() if len(above) else 0.0
-    candidates = np.flatnonzero(under > 0)
-    if len(candidates) and inside is not None:
-        # a thigh hanging past the seat's edge is beside it, not in it
-        candidates = candidates[np.asarray(inside(body[candidates]), dtype=bool)]
-    return float(under[candidates].max()) if len(candidates) else 0.0
+def buttock_points(skeleton) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The central buttock vertices at rest, ready for ``skin``: skinned mostly to the
+    pelvis, below the hip joints, within ``LATERAL_M`` of the mid-plane (the T-pose's
+    x = pelvis x)."""
+    rest, weights, rest_joints = load_body_shape(DEFAULT_SHAPE, skeleton).part([PELVIS])
+    hips = rest_joints[[JOINT_INDEX["left_hip"], JOINT_INDEX["right_hip"]]]
+    keep = (rest[:, 2] < hips[:, 2].mean()) & (np.abs(rest[:, 0] - rest_joints[PELVIS, 0]) < LATERAL_M)
+    return rest[keep], weights[keep], rest_joints
 
 
-def seat_lift(motion: Motion, vertices: np.ndarray, faces: np.ndarray, blend_s: float = 1.0) -> np.ndarray:
-    """(F,) how far to lift the pelvis: the last frame's seat depth, eased in (smoothstep)
-    over the last ``blend_s`` seconds, 0 before."""
-    query = MeshQuery(np.asarray(vertices, np.float64), np.asarray(faces))
-    depth = seat_depth(motion, up_facing_points(vertices, faces), query.contains)
-    if depth < MIN_DEPTH_M:
-        depth = 0.0
+def seat_offsets(points: np.ndarray, tops: np.ndarray, tree: scipy.spatial.cKDTree | None = None) -> float:
+    """How far (m) to raise ``points`` (S, 3) so that they rest on the seat tops under
+    them: positive when sunk, negative when hovering, NaN when no seat is under them."""
+    if len(tops) == 0 or len(points) == 0:
+        return float("nan")
+    tree = tree or scipy.spatial.cKDTree(tops[:, :2])
+    offsets = []
+    for i, near in enumerate(tree.query_ball_point(points[:, :2], RADIUS_M)):
+        if not near:
+            continue
+        dz = tops[near, 2] - points[i, 2]
+        dz = dz[(dz <= UP_M) & (dz >= -DOWN_M)]
+        if len(dz):
+            offsets.append(dz[np.argmin(np.abs(dz))])
+    if len(offsets) < MIN_COVER * len(points):
+        return float("nan")
+    return float(np.percentile(offsets, PERCENTILE))
+
+
+def sit_onset(motion: Motion) -> int:
+    """The last frame at which the pelvis is still within ``ONSET_DROP_M`` of its first height."""
+    pelvis = motion.root_translation[:, 2]
+    standing = np.flatnonzero(np.abs(pelvis - pelvis[0]) <= ONSET_DROP_M)
+    return int(standing.max()) if len(standing) else 0
+
+
+def seat_lift(motion: Motion, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F,) how far to raise the pelvis in each frame (negative: lower it onto the seat);
+    zeros when no seat is under the buttocks at the end (see the module docstring)."""
     frames = motion.num_frames
     lift = np.zeros(frames)
-    if depth <= 0:
+    tops = up_facing_points(vertices, faces)
+    if len(tops) == 0 or frames < 2:
         return lift
-    n = max(1, min(frames - 1, int(round(blend_s * motion.fps))))
-    t = np.clip((np.arange(frames) - (frames - 1 - n)) / n, 0.0, 1.0)
-    return depth * t * t * (3 - 2 * t)
+    onset = min(sit_onset(motion), frames - 2)
+    window = np.arange(onset, frames)
+    rest, weights, rest_joints = buttock_points(motion.skeleton)
+    points, _ = skin(rest, weights, rest_joints, motion.rotation_matrices()[window], motion.root_translation[window])
+    points = points.numpy()
+    tree = scipy.spatial.cKDTree(tops[:, :2])
+    depth = np.array([seat_offsets(p, tops, tree) for p in points])
+    final = depth[-1]
+    if not np.isfinite(final):
+        return lift
+    t = (window - onset) / max(1, frames - 1 - onset)
+    eased = final * t * t * (3 - 2 * t)
+    # never through the seat on the way down: a frame sunk deeper than the ramp is lifted
+    # by its own depth (then smoothed over ``SMOOTH_FRAMES``, the last frame kept)
+    need = np.where(np.isfinite(depth) & (depth > 0), np.maximum(eased, depth), eased)
+    pad = SMOOTH_FRAMES // 2
+    smooth = np.convolve(np.pad(need, pad, mode="edge"), np.ones(SMOOTH_FRAMES) / SMOOTH_FRAMES, mode="valid")
+    smooth = np.maximum(smooth, need * (need > 0))   # smoothing must not sink it again
+    smooth[-1] = final
+    lift[window] = smooth
+    return lift

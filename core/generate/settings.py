@@ -27,7 +27,7 @@ class GenerationSettings:
     contact_tolerance: float = 0.01  # ranking: a gap this small (m) counts as touching
     gradient: str = "x0"            # "x0" (cheap) or "input" (the paper: through the denoiser)
     ancestral: bool = False         # the paper's 1000-step ancestral sampling
-    settle_seat: bool = False       # finishing: lift a sit out of its seat (core.generate.seat; off: see finish.py)
+    settle_seat: bool = True        # finishing: a sit put on its seat (core.generate.seat)
 
     def guidance_config(self) -> GuidanceConfig:
         return GuidanceConfig(alpha=self.guidance, gradient=self.gradient, iterations=self.guidance_iterations)

@@ -15,7 +15,7 @@ from core.generate import GenerationRequest, generate_interaction
 from core.generate.feet import (FootContactConfig, LEGS, finish_feet, planted_mask, planted_slide_cm_per_frame,
                                 sole_heights, sole_points, spans)
 from core.generate.finish import finish_motion
-from core.generate.seat import seat_depth, up_facing_points
+from core.generate.seat import buttock_points, seat_offsets, up_facing_points
 from core.geometry.mesh_distance import MeshQuery
 from core.motion.motion import Motion
 from core.objects.library import make_object
@@ -95,25 +95,51 @@ def test_the_generation_path_finishes_by_default():
         np.testing.assert_allclose(a.joints(), finish_motion(b, "sit", v, obj.faces).motion.joints())
 
 
-def test_a_body_sunk_into_its_seat_is_lifted_onto_it():
-    """Seat settling (an option, off by default: see core.generate.finish) pushes a sit
-    out of the seat it sank into (and the legs keep the planted feet on the floor)."""
+def _buttocks_over_seat(motion, tops) -> float:
+    """How far the last frame's buttocks must rise to rest on the seat (m; < 0: hovering)."""
+    from core.body.skinning import skin
+
+    rest, weights, joints = buttock_points(motion.skeleton)
+    points, _ = skin(rest, weights, joints, motion.rotation_matrices()[-1], motion.root_translation[-1])
+    return seat_offsets(points.numpy(), tops)
+
+
+def test_a_body_sunk_into_its_seat_is_put_on_it_and_a_hovering_one_lowered():
+    """Seat settling puts the buttocks on the seat's top from either side (sunk 10 cm in,
+    or 6 cm over it), the legs keep the planted feet on the floor, and a lift is left alone."""
     obj = make_object("chair", 3)
     v = np.asarray(obj.vertices) + [0.4, 2.2, 0.0]
     m = finish_motion(generated("sit"), "sit", v, obj.faces).motion
-    tops, inside = up_facing_points(v, obj.faces), MeshQuery(v, obj.faces).contains
-    sunk = Motion(m.rotations, m.root_translation - [0.0, 0.0, 0.10], m.skeleton, m.fps)
-    depth = seat_depth(sunk, tops, inside)
-    assert depth > 0.02  # in the seat (a thin seat: only its thickness shows in one look)
-    out = finish_motion(sunk, "sit", v, obj.faces, settle_seat=True)
-    assert seat_depth(out.motion, tops, inside) < depth
-    assert out.motion.root_translation[-1, 2] - sunk.root_translation[-1, 2] > 0.02
-    assert out.soles_after.min() > -0.001
+    tops = up_facing_points(v, obj.faces)
+    for shift in (-0.10, 0.06):
+        moved = Motion(m.rotations, m.root_translation + [0.0, 0.0, shift], m.skeleton, m.fps)
+        before = _buttocks_over_seat(moved, tops)
+        assert (before > 0.05) if shift < 0 else (before < -0.03)
+        out = finish_motion(moved, "sit", v, obj.faces, settle_seat=True)
+        assert abs(_buttocks_over_seat(out.motion, tops)) < 0.005
+        assert out.soles_after.min() > -0.001
+        # eased in: the first frames (standing, far from the seat) are not moved
+        np.testing.assert_allclose(out.motion.root_translation[:30, 2], moved.root_translation[:30, 2], atol=1e-6)
     # a lift is not lifted: its hands belong in the object's reach
     box = make_object("box", 1)
     lift = generated("lift")
     assert np.array_equal(finish_motion(lift, "lift", box.vertices, box.faces, settle_seat=True).motion.root_translation[:, 2],
                           finish_feet(lift).motion.root_translation[:, 2])
+
+
+def test_a_body_through_a_tall_seat_is_lifted_on_top_of_it():
+    """A sit that ends 25 cm through a bar-stool-height seat (the model's chair height on a
+    tall seat) ends on the seat's top, and on no frame of the way down is it deeper in
+    than at the start of the sit."""
+    obj = make_object("stool_high_round", 2)
+    v = np.asarray(obj.vertices) + [0.4, 2.2, 0.0]
+    m = finish_motion(generated("sit"), "sit", v, obj.faces, settle_seat=False).motion
+    tops = up_facing_points(v, obj.faces)
+    over = _buttocks_over_seat(m, tops)
+    assert over > 0.15
+    out = finish_motion(m, "sit", v, obj.faces, settle_seat=True).motion
+    assert abs(_buttocks_over_seat(out, tops)) < 0.005
+    assert out.root_translation[-1, 2] - m.root_translation[-1, 2] > 0.15
 
 
 def test_nothing_above_the_legs_goes_under_the_floor():
@@ -126,3 +152,28 @@ def test_nothing_above_the_legs_goes_under_the_floor():
     out = finish_feet(sunk)
     assert upper_body_low(out.motion.rotation_matrices(), out.motion.root_translation, out.motion.skeleton).min() > -0.01
     assert out.soles_after.min() > -0.001
+
+
+def test_a_shuffling_swing_foot_is_lifted_between_its_steps():
+    """Between two planted spans the swing foot clears the floor (the generated walk
+    shuffles): the sole reaches the configured clearance mid-swing, planted spans stay on
+    the floor, and without the clearance the same motion keeps its low swing."""
+    from core.generate.feet import sole_heights, sole_points, spans
+
+    m = generated("sit")
+    lifted = finish_feet(m)
+    flat = finish_feet(m, FootContactConfig(swing_clearance=0.0))
+    soles = sole_heights(lifted.motion.rotation_matrices(), lifted.motion.root_translation, sole_points(m.skeleton))
+    soles_flat = sole_heights(flat.motion.rotation_matrices(), flat.motion.root_translation, sole_points(m.skeleton))
+    swings = 0
+    for k in range(2):
+        runs = spans(lifted.contacts[:, k])
+        for (_, b), (a, _) in zip(runs, runs[1:]):
+            if a - b >= 6:
+                mid = (a + b) // 2
+                assert soles[mid, k] >= 0.9 * FootContactConfig().swing_clearance * np.sin(np.pi * (mid - b + 1) / (a - b + 1))
+                swings += 1
+        for a, b in runs:
+            assert np.abs(soles[a:b, k]).max() < 0.01
+    assert swings >= 2
+    assert soles.mean() > soles_flat.mean()
