@@ -1,5 +1,6 @@
 """THE generation path: request -> conditions -> the one sampler (classifier-free
-guidance, guidance) -> ranking -> recovery, world frame -> finishing (``finish.py``: the
+guidance, guidance) -> ranking (the sampler's, plus the approach's collisions:
+``collision.py``) -> recovery, world frame -> finishing (``finish.py``: the
 soles on the floor, planted feet held; a sit settled on its seat where the settings ask). The Blender add-on, the batch
 runner, the preview, ``python -m core sample``, the demo and the evaluation all call it.
 
@@ -23,6 +24,7 @@ import torch
 from core.diffusion.cfg import ClassifierFreeGuidance
 from core.diffusion.sampler import SamplerStep, run_to_end, sample_guided_steps
 from core.diffusion.schedule import SamplingPlan
+from core.generate.collision import collision_penalty
 from core.generate.finish import finish_motion
 from core.generate.limits import check_request
 from core.generate.models import InteractionModels, load_models
@@ -56,10 +58,13 @@ def generate_interaction_steps(
         ClassifierFreeGuidance(settings.cfg), request.num_samples, generator,
     )
     motions = tuple(scene.world_from_person.apply_motion(m) for m in motions_from_states(result.states, scene.skeleton))
+    # ranked by the approach too: a candidate that walks through the object loses (collision.py)
+    scores = result.scores.numpy().astype(np.float64) + collision_penalty(
+        motions, request.vertices, request.faces, settings.collision_weight)
     if request.finish_feet:
         motions = tuple(finish_motion(m, request.action, request.vertices, request.faces, settings.settle_seat).motion
                         for m in motions)
-    return GenerationResult(motions, result.scores.numpy().astype(np.float64), result.best, scene.fronts,
+    return GenerationResult(motions, scores, int(np.argmin(scores)), scene.fronts,
                             result.energies.numpy().astype(np.float64), scene.world_from_objects)
 
 

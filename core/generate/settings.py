@@ -28,6 +28,7 @@ class GenerationSettings:
     gradient: str = "x0"            # "x0" (cheap) or "input" (the paper: through the denoiser)
     ancestral: bool = False         # the paper's 1000-step ancestral sampling
     settle_seat: bool = True        # finishing: a sit put on its seat (core.generate.seat)
+    collision_weight: float = 1000.0  # ranking: penalty per m^2 of object inside the body on the approach (core.generate.collision)
 
     def guidance_config(self) -> GuidanceConfig:
         return GuidanceConfig(alpha=self.guidance, gradient=self.gradient, iterations=self.guidance_iterations)
