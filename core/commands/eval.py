@@ -34,6 +34,8 @@ import torch
 
 COLUMNS = ("foot_skate", "pct_d2o_within_2cm", "d2o_p95_m", "pct_penetration_within_2cm", "num_reaching", "pct_tipped",
            "pct_front_right", "G", "seconds_per_scene")
+KIND_COLUMNS = ("foot_skate", "pct_d2o_within_2cm", "d2o_p95_m", "pct_penetration_within_2cm", "num_reaching",
+                "seat_gap_cm_p5", "seat_gap_cm_median", "seat_gap_cm_p95", "pct_front_right")
 ABLATIONS = (("field_distance", "ablation: single-distance field"),
              ("field_nearest_anchor", "ablation: nearest-anchor field"))
 
@@ -89,7 +91,7 @@ def _run(args: argparse.Namespace) -> int:
     from dataclasses import asdict, replace
 
     from core.errors import InputError
-    from core.factory.evaluation.protocol import EvalRun, evaluate_scenes, summary_row
+    from core.factory.evaluation.protocol import EvalRun, evaluate_scenes, per_kind_rows, summary_row
     from core.field.weights import load_field
     from core.generate import load_models
     from core.generate.models import weights_folder
@@ -134,17 +136,21 @@ def _run(args: argparse.Namespace) -> int:
             "data": str(args.data) if args.data else "library",
             "start_distance_m": [round(min(s.start_distance for s in scenes), 2),
                                  round(max(s.start_distance for s in scenes), 2)]}
+    kinds = per_kind_rows(guided, "best")
     if args.json:
-        print(json.dumps({"settings": meta, "rows": table}, indent=2))
+        print(json.dumps({"settings": meta, "rows": table, "per_kind": kinds}, indent=2))
         return 0
     print(" ".join(f"{k}={v}" for k, v in meta.items()))
     print(format_table(table))
+    print("\nNIFTY (guided, best of N) per object kind:")
+    print(format_table({f"{k} (n={row['n']})": row for k, row in kinds.items()}, KIND_COLUMNS))
     return 0
 
 
-def format_table(table: dict[str, dict]) -> str:
-    lines = [f"{'':40}" + "".join(f"{c:>28}" for c in COLUMNS)]
+def format_table(table: dict[str, dict], columns=None) -> str:
+    columns = COLUMNS if columns is None else columns
+    lines = [f"{'':40}" + "".join(f"{c:>28}" for c in columns)]
     for label, row in table.items():
-        cells = "".join(f"{'-' if row[c] is None else f'{row[c]:.3f}':>28}" for c in COLUMNS)
+        cells = "".join(f"{'-' if row.get(c) is None else f'{row[c]:.3f}':>28}" for c in columns)
         lines.append(f"{label:40}" + cells)
     return "\n".join(lines)

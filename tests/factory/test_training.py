@@ -205,8 +205,15 @@ def test_tiny_evaluation_with_the_paper_metrics(weights_dir, tmp_path):
     with contextlib.redirect_stdout(buf):
         assert cli_main(["eval", "--action", "sit", "--scenes", "1", "--samples", "2", "--steps", "2", "--weights",
                           str(weights_dir), "--json"]) == 0
-    rows = json.loads(buf.getvalue())["rows"]
+    out = json.loads(buf.getvalue())
+    rows = out["rows"]
     assert set(rows) == {"NIFTY (guided, best of N)", "guided, first candidate", "unguided (Cond. MDM)"}
+    # per object kind: the same scenes, split (the paper's per-object table)
+    from core.factory.evaluation.protocol import per_kind_rows
+
+    kinds = per_kind_rows(results, "best")
+    assert sum(row["n"] for row in kinds.values()) == 2 and set(kinds) == {s.kind for s in scenes}
+    assert set(out["per_kind"]) == {scenes[0].kind}
 
     # ranked with the contact penalty: the same candidates, and the field-alone pick is
     # exactly the plain ranking's

@@ -53,6 +53,7 @@ class SceneResult:
     seconds: float
     field_best: dict | None = None
     front_right: bool = True
+    kind: str = ""
 
 
 def motion_in_object_frame(motion: Motion, world_from_object: np.ndarray) -> Motion:
@@ -60,9 +61,24 @@ def motion_in_object_frame(motion: Motion, world_from_object: np.ndarray) -> Mot
     return move_motion(motion, np.linalg.inv(np.asarray(world_from_object, dtype=np.float64)))
 
 
+def seat_gap(motion: Motion, vertices: np.ndarray, faces: np.ndarray) -> float | None:
+    """A sit's last frame: how far (m) the buttocks rest over the seat's top surface under
+    them (``core.generate.seat``; negative: sunk into it), None when no seat is under them."""
+    from core.body.skinning import skin
+    from core.generate.seat import buttock_points, seat_offsets, up_facing_points
+
+    rest, weights, joints = buttock_points(motion.skeleton)
+    points, _ = skin(rest, weights, joints, motion.rotation_matrices()[-1], motion.root_translation[-1])
+    offset = seat_offsets(points.numpy(), up_facing_points(vertices, faces))
+    return None if not np.isfinite(offset) else -offset
+
+
 def _metrics(motion: Motion, scene: TestScene, action: str, run: EvalRun, obj) -> dict:
     local = motion_in_object_frame(motion, scene.world_from_object(run.front))
-    return compute_metrics(local, action=action, obj=obj, penetration_method=run.penetration_method).as_dict()
+    out = compute_metrics(local, action=action, obj=obj, penetration_method=run.penetration_method).as_dict()
+    if action == "sit":
+        out["seat_gap_m"] = seat_gap(local, scene.vertices, scene.faces)
+    return out
 
 
 def run_scene(models: InteractionModels, scene: TestScene, action: str, run: EvalRun, index: int) -> GenerationResult:
@@ -92,7 +108,7 @@ def evaluate_scenes(models: InteractionModels, scenes: list[TestScene], action: 
         field_best = metrics_of(int(np.argmin(res.energies))) if ranked else None
         front_right = run.front == "given" or res.fronts[res.best] == "+y"
         out.append(SceneResult(metrics_of(res.best), metrics_of(0), float(res.scores[res.best]), float(res.scores[0]),
-                               seconds, field_best, front_right))
+                               seconds, field_best, front_right, scene.kind))
         if log and ((i + 1) % 10 == 0 or i + 1 == len(scenes)):
             log(f"  {i + 1}/{len(scenes)} scenes")
     return out
@@ -101,16 +117,29 @@ def evaluate_scenes(models: InteractionModels, scenes: list[TestScene], action: 
 def summary_row(results: list[SceneResult], which: str = "best") -> dict:
     """The paper's columns over the scenes for the kept ("best"), the "first" or the
     field-alone ("field_best") candidate."""
-    metrics = []
+    metrics, gaps = [], []
     for r in results:
         d = dict(getattr(r, which))
+        gap = d.pop("seat_gap_m", None)
+        if gap is not None:
+            gaps.append(gap)
         d = {k: (math.nan if v is None else v) for k, v in d.items()}
         metrics.append(MotionMetrics(**d))
     s = summarize(metrics)
     row = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in asdict(s).items()}
+    # a sit's buttocks over the seat's top in the last frame, cm (5th, 50th, 95th pct)
+    for q, name in ((5, "seat_gap_cm_p5"), (50, "seat_gap_cm_median"), (95, "seat_gap_cm_p95")):
+        row[name] = 100.0 * float(np.percentile(gaps, q)) if gaps else None
     # the ranking score of the kept candidate (G, plus the contact penalty where ranked so)
     row["G"] = None if which == "field_best" else float(np.mean([r.score_best if which == "best" else r.score_first
                                                                  for r in results]))
     row["pct_front_right"] = 100.0 * float(np.mean([r.front_right for r in results])) if which == "best" else None
     row["seconds_per_scene"] = float(np.mean([r.seconds for r in results]))
     return row
+
+
+def per_kind_rows(results: list[SceneResult], which: str = "best") -> dict[str, dict]:
+    """``summary_row`` per object kind (the paper's per-object table), kinds sorted."""
+    kinds = sorted({r.kind for r in results})
+    return {k: {"n": sum(r.kind == k for r in results), **summary_row([r for r in results if r.kind == k], which)}
+            for k in kinds}
