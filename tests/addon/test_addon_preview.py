@@ -339,10 +339,11 @@ def test_generate_sit_with_and_without_clean_up_feet_keeps_the_body_and_moves_th
     assert rig.animation_data.action == plain != cleaned
     slide_plain, end_plain, start_plain = _toe_slide_cm(rig, first, last)
     legs = {f"{side}_{j}" for side in ("left", "right") for j in ("knee", "ankle", "foot")}
-    # the body above the legs is as generated, save the seat's lift at the end: a rigid
-    # vertical move out of the seat it sank into (core.generate.seat), never down
+    # the body above the legs is as generated, save the seat's settling at the end: a
+    # rigid vertical move onto the seat's top (core.generate.seat: up out of a seat it
+    # sank into, down onto one it hovers over), within the pass's reach
     lift = end_clean["pelvis"][2] - end_plain["pelvis"][2]
-    assert lift >= -1e-5
+    assert -0.15 - 1e-5 <= lift <= 0.40 + 1e-5
     for bone in end_plain:
         if bone not in legs:
             np.testing.assert_allclose(end_clean[bone], end_plain[bone] + [0.0, 0.0, lift], atol=1e-4, err_msg=bone)
