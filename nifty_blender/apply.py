@@ -46,18 +46,24 @@ def feet_height_correction(char: Character, motion, positions: np.ndarray,
 
 
 def apply_motion(context, obj, motion, action_name: str, frame_start: int, push_to_nla: bool = False,
-                 char: Character | None = None, clean_up_feet: bool = False, finishing=None):
+                 char: Character | None = None, clean_up_feet: bool = False, finishing=None,
+                 duration_s: float | None = None):
     """Resample ``motion`` (a core Motion, world frame) to the scene's frame rate, retarget
     it onto the armature ``obj`` and key it as a new Action. Returns (action, kept).
     ``clean_up_feet``: core's finishing pass first (``core.generate.finish``: soles on the
     floor, planted feet held still by leg IK); ``finishing``: (action, object vertices,
-    faces), what the pass is told of the object."""
+    faces), what the pass is told of the object. ``duration_s``: the Action lasts this
+    long (``round(duration_s * fps)`` frames; ``core.motion.retime``: the approach
+    time-stretched, the interaction at its own speed); None: the motion's own length."""
     char = char or character(obj)
     fps = scene_fps(context.scene)
     if clean_up_feet:
         action, vertices, faces = finishing if finishing is not None else ("lift", None, None)
         motion = core("finish").finish_motion(motion, action, vertices, faces).motion
-    motion = core("resample").resample(motion, fps)
+    if duration_s is None:
+        motion = core("resample").resample(motion, fps)
+    else:
+        motion = core("retime").retime(motion, duration_s, fps)
     positions, world_rot = motion.forward_kinematics()
     # Scale to the character: a motion made for another skeleton keeps its path shape,
     # scaled about its start on the floor by the ratio of leg lengths.

@@ -38,7 +38,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=None, help="sampler steps (default: the panel's)")
     p.add_argument("--guidance", type=float, default=None)
     p.add_argument("--cfg", type=float, default=None)
-    p.add_argument("--duration", type=float, default=None, help="seconds")
+    p.add_argument("--duration", type=float, default=None,
+                   help="seconds, 3-8 (default: the scene's setting, 5): the keyed Action's length; the "
+                        "approach is slowed down or sped up to fit, the sit or lift itself keeps its speed")
     p.add_argument("--front", choices=("AUTO", "POS_Y", "NEG_Y", "POS_X", "NEG_X"), default=None,
                    help="the object's front axis (default: auto)")
     p.add_argument("--start", help="an Empty to start from (default: where the character stands)")
@@ -171,7 +173,7 @@ def run(args, generator=None) -> list[str]:
                 root, ext = os.path.splitext(args.bvh)
                 path = f"{root}_{bpy.path.clean_name(name)}{ext or '.bvh'}"
             export.write_bvh(job.result.motions[job.result.best], path, fps=scene_read.scene_fps(scene),
-                             units=args.bvh_units)
+                             units=args.bvh_units, duration_s=inputs.duration_s)
             print(f"nifty batch: wrote {path}", flush=True)
         done.append(action.name)
     if args.out:

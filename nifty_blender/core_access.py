@@ -26,6 +26,7 @@ CORE_MODULES: dict[str, str] = {
     "generate": "generate",              # GenerationRequest, generate_interaction_steps, check_mesh
     "finish": "generate.finish",         # Clean Up Feet: soles on the floor, planted feet held
     "resample": "motion.resample",       # a Motion at the scene's frame rate
+    "retime": "motion.retime",           # a Motion made to last the Duration (the approach stretched)
     "body": "body",                      # the default character's skinned body
     "library": "objects.library",        # the library chairs, boxes, ...
     "motion_bvh": "io.motion_bvh",       # the one BVH writer (also the CLI's)

@@ -80,6 +80,7 @@ def gather_inputs(context, settings, action: str, *, target=None, armature=None,
     char = character(armature, bone_map_choice(armature, context.scene))
     vertices, faces = mesh_world_arrays(target, context.evaluated_depsgraph_get())
     core("generate").check_mesh(vertices, faces)
+    core("retime").check_duration(settings.duration)
     if getattr(settings, "start_mode", "CHARACTER") == "EMPTY":
         if settings.start_empty is None:
             raise input_error("Start is set to an Empty but none is picked: pick one or set Start to Character")
@@ -230,4 +231,5 @@ class GenerationJob:
             raise input_error(f"the character '{i.armature_name}' was deleted during the generation")
         name = f"NIFTY {i.action.capitalize()} {i.target_name}"
         return apply_motion(context, obj, motion, name, i.frame_start, i.push_to_nla, i.character,
-                            clean_up_feet=i.clean_up_feet, finishing=(i.action, i.vertices, i.faces))
+                            clean_up_feet=i.clean_up_feet, finishing=(i.action, i.vertices, i.faces),
+                            duration_s=i.duration_s)

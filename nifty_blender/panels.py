@@ -39,7 +39,8 @@ class NIFTY_PT_main(bpy.types.Panel):
 
         col = layout.column(align=True)
         col.prop(s, "duration")
-        col.label(text=f"{scene_fps(context.scene):g} fps (the scene's)")
+        fps = scene_fps(context.scene)
+        col.label(text=f"3-8 s: {int(round(s.duration * fps))} frames at {fps:g} fps (the scene's)")
         col.prop(s, "candidates")
         col.prop(s, "seed")
         col.prop(s, "steps", text="Quality (steps)")

@@ -74,8 +74,11 @@ class NiftySceneSettings(bpy.types.PropertyGroup):
         ("EMPTY", "Empty", "Start at an Empty, facing its local +Y axis"),
     ), default="CHARACTER")
     start_empty: PointerProperty(name="Start Empty", type=bpy.types.Object, poll=_is_empty)
-    duration: FloatProperty(name="Duration", default=5.0, min=1.0, max=10.0, unit="TIME_ABSOLUTE",
-                            description="Length of the motion in seconds (keyed at the scene's frame rate)")
+    # 3-8 s: core.motion.retime.DURATION_RANGE (a test checks that they agree)
+    duration: FloatProperty(name="Duration", default=5.0, min=3.0, max=8.0, unit="TIME_ABSOLUTE",
+                            description="Length of the keyed Action, 3-8 s (at the scene's frame rate). The "
+                                        "model makes 5 s: the walk up to the object is slowed down or sped up "
+                                        "to fit, the sit or lift itself keeps its speed")
     candidates: IntProperty(name="Candidates", default=10, min=1, max=32, update=_sampling_changed,
                             description="Motions sampled in parallel; the best one is applied")
     seed: IntProperty(name="Seed", default=0, min=0, update=_sampling_changed,

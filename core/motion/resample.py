@@ -31,8 +31,23 @@ def resample(motion: Motion, fps: float) -> Motion:
             f"the motion lasts {seconds:.3g} s ({motion.num_frames} frames at {motion.fps:g} fps): at {fps:g} fps that is "
             f"over {MAX_RESAMPLED_FRAMES:,} frames. Is its frame time (the BVH 'Frame Time') right?")
     count = int(np.floor(seconds * fps + 1e-6)) + 1
-    times = np.arange(count) / fps
-    source = times * motion.fps
+    return sample_at(motion, np.arange(count) / fps * motion.fps, fps)
+
+
+def resampled_frame_count(motion: Motion, fps: float) -> int:
+    """How many frames :func:`resample` makes of ``motion`` at ``fps``."""
+    if abs(fps - motion.fps) < 1e-9:
+        return motion.num_frames
+    return int(np.floor(motion.duration * fps + 1e-6)) + 1
+
+
+def sample_at(motion: Motion, source: np.ndarray, fps: float) -> Motion:
+    """The motion at fractional source frames ``source`` (K,), as a motion of K frames at
+    ``fps``: rotations slerped between the two neighbouring frames (short way), the root
+    interpolated linearly; a whole source frame keeps its pose exactly."""
+    source = np.asarray(source, dtype=np.float64)
+    if source.ndim != 1 or not len(source) or not np.isfinite(source).all():
+        raise MotionFormatError("resampling needs one or more finite source instants")
     lower = np.clip(np.floor(source + 1e-9).astype(np.int64), 0, motion.num_frames - 1)
     upper = np.minimum(lower + 1, motion.num_frames - 1)
     frac = np.clip(source - lower, 0.0, 1.0)

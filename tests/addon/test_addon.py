@@ -170,10 +170,40 @@ def test_scene_frame_rate_is_followed(fps):
     first, last = (int(x) for x in rig.animation_data.action.frame_range)
     from nifty_blender import runtime
 
-    last_job = runtime.state().last_job
-    motion = last_job.result.motions[last_job.result.best]
-    assert last - first == int(math.floor(motion.duration * fps + 1e-6))
+    # the Action lasts the Duration (5 s) at the scene's frame rate
+    assert last - first + 1 == round(bpy.context.scene.nifty.duration * fps)
     _check_sit(rig, chair, item, "pelvis", FEET)
+
+
+@needs_mocap
+@pytest.mark.parametrize("seconds", [3.0, 8.0])
+def test_the_duration_sets_the_actions_length_and_keeps_where_it_ends(seconds):
+    """Duration was a dead control (issue 17): a longer one keys a longer Action whose
+    last pose is the same (the approach is stretched in time, not in space)."""
+    ends = {}
+    for d in (5.0, seconds):
+        fresh_scene()
+        rig, chair, item = _setup_chair_scene()
+        bpy.context.scene.nifty.duration = d
+        assert bpy.ops.nifty.generate_sit() == {"FINISHED"}
+        first, last = (int(x) for x in rig.animation_data.action.frame_range)
+        assert last - first + 1 == round(d * 30)
+        assert bpy.context.scene.frame_end >= last
+        ends[d] = world_heads(rig, last)["pelvis"]
+    np.testing.assert_allclose(ends[seconds], ends[5.0], atol=1e-3)
+
+
+def test_the_duration_says_its_range():
+    from core.motion.retime import DURATION_RANGE
+
+    fresh_scene()
+    prop = bpy.context.scene.nifty.bl_rna.properties["duration"]
+    assert (prop.hard_min, prop.hard_max) == DURATION_RANGE and "3-8 s" in prop.description
+    import panel_recording
+
+    records = {r.idname: r for r in panel_recording.record_panels(bpy.context)}
+    shown = panel_recording.texts(records["NIFTY_PT_main"].layout)
+    assert "3-8 s: 150 frames at 30 fps (the scene's)" in shown
 
 
 @needs_mocap

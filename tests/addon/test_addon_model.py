@@ -45,3 +45,21 @@ def test_real_generator_keys_the_character(real_generator, action, kind):
     start, end = world_heads(rig, first), world_heads(rig, last)
     assert -0.01 < min(start[b][2] for b in FEET) < 0.06  # the foot joints stand on the sole, above the floor
     assert np.linalg.norm(end["pelvis"][:2] - np.array([0.0, 1.5])) < 1.0
+
+
+def test_real_generator_follows_the_duration(real_generator):
+    """The real model makes 150 frames at 30 fps; Duration 7 s keys 210 frames ending in
+    the same pose as the 5 s Action of the same seed."""
+    ends = {}
+    for seconds in (5.0, 7.0):
+        fresh_scene()
+        bpy.ops.nifty.add_character()
+        rig = bpy.context.object
+        obj, _ = add_chair((0.0, 1.5, 0.0), math.pi)
+        s = bpy.context.scene.nifty
+        s.target, s.character, s.object_front, s.candidates, s.duration = obj, rig, "POS_Y", 2, seconds
+        assert bpy.ops.nifty.generate_sit() == {"FINISHED"}
+        first, last = (int(x) for x in rig.animation_data.action.frame_range)
+        assert last - first + 1 == round(seconds * 30)
+        ends[seconds] = world_heads(rig, last)["pelvis"]
+    np.testing.assert_allclose(ends[7.0], ends[5.0], atol=1e-3)

@@ -128,6 +128,8 @@ BATCH_REFUSALS = [
     (["--guidance", "nan"], "--guidance must be a finite number"),
     (["--cfg", "-50"], "--cfg -50 is outside the allowed"),
     (["--duration", "nan"], "--duration must be a finite number"),
+    (["--duration", "20"], "--duration 20 is outside the allowed 3..8"),
+    (["--duration", "1"], "--duration 1 is outside the allowed 3..8"),
     (["--bvh", "/nonexistent_folder_nifty/out.bvh"], "does not exist"),
     (["--out", "/nonexistent_folder_nifty/out.blend"], "does not exist"),
 ]
