@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from core.body.template import DEFAULT_SHAPE
-from core.errors import InputError, MeshError
+from core.errors import InputError
 from core.factory.metrics.approach import ACTIONS
 from core.factory.metrics.penetration import PENETRATION_METHODS
 
@@ -45,16 +45,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def load_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
-    """(vertices (V, 3), faces (T, 3)) of a mesh file, every part merged."""
-    import trimesh
+    """(vertices (V, 3), faces (T, 3)) of a mesh file, every part merged: core's one loader
+    (Z up; glTF turned from Y up)."""
+    from core.geometry.mesh_file import load_mesh_file
 
-    try:
-        mesh = trimesh.load(os.fspath(path), force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many types for unreadable files
-        raise MeshError(f"cannot read mesh {os.fspath(path)!r}: {exc}") from exc
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise MeshError(f"mesh {os.fspath(path)!r} has no triangles")
-    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+    return load_mesh_file(path)
 
 
 def run(

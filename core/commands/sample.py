@@ -33,7 +33,7 @@ def _configure(p: argparse.ArgumentParser) -> None:
                                       float_in, int_in)
 
     p.add_argument("--action", choices=("sit", "lift"), required=True)
-    p.add_argument("--mesh", type=Path, required=True, help="object mesh (.obj/.ply/.stl/...), metres, Z up")
+    p.add_argument("--mesh", type=Path, required=True, help="object mesh (.obj/.ply/.stl/.glb/...), metres, Z up (glTF: Y up, turned to Z up), standing on the floor (z = 0)")
     p.add_argument("--samples", type=int_in(1, MAX_SAMPLES), default=10, help=f"candidates, 1..{MAX_SAMPLES}")
     p.add_argument("--seed", type=int_in(0, MAX_SEED), default=0)
     p.add_argument("--steps", type=int_in(1, MAX_STEPS), default=None,
@@ -74,20 +74,10 @@ def check_outputs(args: argparse.Namespace) -> None:
 
 
 def load_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    from core.errors import MeshError
+    """The mesh file as world metres, Z up (glTF turned from Y up): core's one loader."""
+    from core.geometry.mesh_file import load_mesh_file
 
-    import trimesh
-
-    if not path.exists():
-        raise MeshError(f"no mesh file {path}")
-    try:
-        mesh = trimesh.load(path, force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many kinds
-        raise MeshError(f"cannot read mesh {path}: {exc}") from exc
-    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), dtype=np.int64)
-    if faces.ndim != 2 or len(faces) == 0:
-        raise MeshError(f"the mesh file {path} holds no triangles: is it a mesh (.obj, .ply, .stl, .glb, ...)?")
-    return np.asarray(mesh.vertices, dtype=np.float64), faces
+    return load_mesh_file(path)
 
 
 def _run(args: argparse.Namespace) -> int:

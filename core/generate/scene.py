@@ -14,6 +14,7 @@ from core.errors import InputError, MeshError
 from core.generate.limits import check_request
 from core.generate.models import InteractionModels
 from core.generate.request import FRONTS, MAX_OBJECT_M, MAX_START_DISTANCE_M, MIN_OBJECT_M, GenerationRequest
+from core.geometry.mesh_file import check_mesh_size
 from core.motion.canonical import FloorTransform
 from core.motion.pose_state import STATE_SIZE
 from core.objects.front import estimate_front, object_frame_from_front
@@ -21,6 +22,8 @@ from core.objects.point_cloud import MODEL_POINT_COUNT, sample_surface_points
 from core.skeleton import Skeleton
 
 GIVEN_FRONT = "given"  # the front name of a request's explicit object_frame
+#: An object's lowest point may lie this far above or below the floor (z = 0), metres.
+FLOOR_TOLERANCE_M = 0.02
 
 
 @dataclass(frozen=True)
@@ -55,8 +58,15 @@ def front_name(direction: np.ndarray) -> str:
 
 
 def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> None:
+    """MeshError, saying what to do, for a mesh the models cannot take: no triangles, NaN,
+    bad indices, over the caps (``core.geometry.mesh_file``), far too big or small (a unit
+    mistake), or not standing on the floor (its lowest point more than
+    :data:`FLOOR_TOLERANCE_M` above or below z = 0: the models learned objects on the floor;
+    a chair modelled 50 cm up by mistake is refused with the height found, not moved, so
+    that what is keyed matches the scene)."""
     if vertices.ndim != 2 or vertices.shape[1] != 3 or len(vertices) < 3 or faces.ndim != 2 or faces.shape[1] != 3 or not len(faces):
         raise MeshError("the object needs at least one triangle: vertices (V, 3) and faces (T, 3)")
+    check_mesh_size(len(vertices), len(faces))
     if not np.isfinite(vertices).all():
         raise MeshError("the object's vertices contain NaN or inf")
     if faces.min() < 0 or faces.max() >= len(vertices):
@@ -71,6 +81,15 @@ def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> None:
         raise MeshError(
             f"the object is only {size * 100:.1f} cm across: far smaller than a chair or a box "
             f"({MIN_OBJECT_M}-{MAX_OBJECT_M} m). Is its scale wrong (e.g. in kilometres, or scaled down)?"
+        )
+    bottom = float(vertices[:, 2].min())
+    if abs(bottom) > FLOOR_TOLERANCE_M:
+        where = "above" if bottom > 0 else "below"
+        raise MeshError(
+            f"the object's lowest point is {abs(bottom) * 100:.0f} cm {where} the floor (z = {bottom:.3f} m): NIFTY "
+            f"animates objects that stand on the floor (z = 0, within {FLOOR_TOLERANCE_M * 100:.0f} cm). Move it "
+            f"{'down' if bottom > 0 else 'up'} by {abs(bottom):.3f} m so it stands on the floor"
+            + (" (an object on a table or shelf is not supported yet)" if bottom > 0 else "")
         )
 
 

@@ -25,6 +25,10 @@ def files(tmp_path):
     trimesh.Trimesh(chair.vertices, chair.faces, process=False).export(mesh)
     for name, scale in (("big.obj", 100.0), ("tiny.obj", 0.01)):
         trimesh.Trimesh(chair.vertices * scale, chair.faces, process=False).export(tmp_path / name)
+    for name, dz in (("floating.obj", 0.5), ("sunk.obj", -0.2)):
+        trimesh.Trimesh(np.asarray(chair.vertices) + [0.0, 0.0, dz], chair.faces, process=False).export(tmp_path / name)
+    v = np.asarray(chair.vertices)  # a glTF written Z up by mistake: read as Y up, it lies on its back
+    trimesh.Trimesh(v, chair.faces, process=False).export(tmp_path / "z_up.glb")
     (tmp_path / "garbage.obj").write_text("this is not a mesh\n\x00\x01")
     (tmp_path / "empty.obj").write_text("")
     v = np.asarray(chair.vertices).copy()
@@ -83,6 +87,10 @@ CASES = [
     ("mesh-nan", {"mesh": "{tmp}/nan.obj"}, 1, "NaN"),
     ("mesh-centimetres", {"mesh": "{tmp}/big.obj"}, 1, "centimetres"),
     ("mesh-tiny", {"mesh": "{tmp}/tiny.obj"}, 1, "smaller"),
+    ("mesh-floating", {"mesh": "{tmp}/floating.obj"}, 1, "50 cm above the floor"),
+    ("mesh-sunk", {"mesh": "{tmp}/sunk.obj"}, 1, "20 cm below the floor"),
+    ("mesh-glb-written-z-up", {"mesh": "{tmp}/z_up.glb"}, 1, "below the floor"),
+    ("mesh-is-folder", {"mesh": "{tmp}/folder"}, 1, "is a folder"),
     ("start-too-far", ["--start", "30", "0"], 1, "at most 5 m"),
     ("weights-missing", ["--weights", "{tmp}/no_weights"], 1, "no weights"),
     ("weights-truncated", ["--weights", "{tmp}/w_truncated"], 1, "sha256"),
@@ -122,13 +130,13 @@ def test_sample_refuses_bad_input_and_writes_nothing(case, files, capsys):
             argv[2] = extra[1]
         else:
             argv += extra
-    mesh_before = {p.name: p.read_bytes() for p in files.glob("*.obj")}
+    mesh_before = {p.name: p.read_bytes() for p in files.glob("*.[og][bl][jb]")}
     got, text = _run(argv, capsys)
     assert got == code, text[-1500:]
     assert message in text, text[-1500:]
     assert "Traceback" not in text
     assert not (files / "m.npz").exists() and not list(files.glob("*.tmp*"))
-    assert {p.name: p.read_bytes() for p in files.glob("*.obj")} == mesh_before
+    assert {p.name: p.read_bytes() for p in files.glob("*.[og][bl][jb]")} == mesh_before
     assert not (files / "nowhere").exists() and list((files / "folder").iterdir()) == []
 
 

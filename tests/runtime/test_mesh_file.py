@@ -1,0 +1,84 @@
+"""Reading object meshes from files (issue 17): glTF turned from Y up to Z up, the caps on
+size checked before heavy work, and objects that do not stand on the floor refused with
+the height found."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from core.errors import MeshError
+from core.generate import check_mesh
+from core.geometry import mesh_file
+from core.geometry.mesh_file import load_mesh_file
+from core.objects.library import make_object
+
+
+@pytest.fixture
+def chair():
+    c = make_object("chair", 0)
+    return np.asarray(c.vertices, dtype=np.float64), np.asarray(c.faces, dtype=np.int64)
+
+
+@pytest.mark.parametrize("suffix", [".glb", ".gltf"])
+def test_gltf_is_turned_from_y_up_to_z_up(chair, tmp_path, suffix):
+    v, f = chair
+    y_up = np.stack([v[:, 0], v[:, 2], -v[:, 1]], 1)  # what a glTF exporter (Blender's) writes
+    path = tmp_path / f"chair{suffix}"
+    trimesh.Trimesh(y_up, f, process=False).export(path)
+    got_v, got_f = load_mesh_file(path)
+    np.testing.assert_allclose(got_v, v, atol=1e-6)
+    np.testing.assert_array_equal(got_f, f)
+    check_mesh(got_v, got_f)  # on the floor, upright: accepted
+
+
+def test_obj_is_read_as_it_is(chair, tmp_path):
+    v, f = chair
+    trimesh.Trimesh(v, f, process=False).export(tmp_path / "chair.obj")
+    got_v, _ = load_mesh_file(tmp_path / "chair.obj")
+    np.testing.assert_allclose(got_v, v, atol=1e-6)
+
+
+def test_a_mesh_over_the_caps_is_refused_before_any_work(chair, tmp_path, monkeypatch):
+    v, f = chair
+    trimesh.Trimesh(v, f, process=False).export(tmp_path / "chair.obj")
+    monkeypatch.setattr(mesh_file, "MAX_MESH_TRIANGLES", len(f) - 1)
+    with pytest.raises(MeshError, match=f"has {len(f):,} triangles .* Decimate it"):
+        load_mesh_file(tmp_path / "chair.obj")
+    with pytest.raises(MeshError, match="Decimate it"):
+        check_mesh(v, f)  # the generation path's check (the add-on's too)
+    monkeypatch.undo()
+    monkeypatch.setattr(mesh_file, "MAX_MESH_VERTICES", len(v) - 1)
+    with pytest.raises(MeshError, match="vertices: more than"):
+        check_mesh(v, f)
+    monkeypatch.undo()
+    monkeypatch.setattr(mesh_file, "MAX_MESH_FILE_BYTES", 100)
+    monkeypatch.setattr(trimesh, "load", lambda *a, **k: pytest.fail("parsed a file over the cap"))
+    with pytest.raises(MeshError, match="GB of a 5,000,000-triangle mesh"):
+        load_mesh_file(tmp_path / "chair.obj")
+
+
+def test_the_default_caps_take_the_four_million_triangle_target_the_readme_promises():
+    assert mesh_file.MAX_MESH_TRIANGLES >= 4_009_008
+
+
+@pytest.mark.parametrize("dz, message", [(0.5, "50 cm above the floor"), (-0.1, "10 cm below the floor"),
+                                         (0.03, "3 cm above the floor")])
+def test_an_object_off_the_floor_is_refused_with_the_height_found(chair, dz, message):
+    v, f = chair
+    with pytest.raises(MeshError, match=message):
+        check_mesh(v + [0.0, 0.0, dz], f)
+
+
+@pytest.mark.parametrize("dz", [0.0, 0.015, -0.015])
+def test_an_object_on_the_floor_within_two_centimetres_is_accepted(chair, dz):
+    v, f = chair
+    check_mesh(v + [0.3, -2.0, dz], f)
+
+
+def test_unreadable_mesh_files_say_so(tmp_path):
+    (tmp_path / "bad.glb").write_bytes(b"glTF\x02\x00\x00\x00garbage")
+    (tmp_path / "dir.obj").mkdir()
+    for name, message in (("bad.glb", "cannot read mesh|holds no triangles"), ("dir.obj", "is a folder"),
+                          ("missing.ply", "no mesh file")):
+        with pytest.raises(MeshError, match=message):
+            load_mesh_file(tmp_path / name)
