@@ -52,6 +52,25 @@ def load_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     return load_mesh_file(path)
 
 
+def _load_motion(path: Path):
+    """A motion file; what its reader assumed (a file in centimetres, ...) printed as a note."""
+    import sys
+    import warnings
+
+    from core.motion.motion import load_motion_npz
+    from core.motion.units import UnitsWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UnitsWarning)
+        motion, _ = load_motion_npz(path)
+    for w in caught:
+        if issubclass(w.category, UnitsWarning):
+            print(f"note: {w.message}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return motion
+
+
 def run(
     motion_paths: list[Path],
     mesh_path: Path,
@@ -69,14 +88,13 @@ def run(
     from core.factory.metrics.anchors import load_anchors
     from core.factory.metrics.evaluate import compute_metrics, summarize
     from core.factory.metrics.object_geometry import object_geometry
-    from core.motion.motion import load_motion_npz
 
     vertices, faces = load_mesh(mesh_path)
     obj = object_geometry(vertices, faces, seed=seed)
     anchors = load_anchors(anchors_path) if anchors_path is not None else None
     results = []
     for path in motion_paths:
-        motion, _ = load_motion_npz(path)
+        motion = _load_motion(path)
         m = compute_metrics(motion, action=action, anchors=anchors, obj=obj, object_to_world=object_to_world,
                             body_shape=body_shape, approach=approach, contact_tolerance=contact_tolerance,
                             penetration_method=penetration_method)

@@ -45,7 +45,10 @@ def convert_one(source: Path, out: Path) -> int:
     from core.factory.mocap.convert import convert_bvh_file
 
     clip = convert_bvh_file(source, out)
-    print(f"wrote {out}: {clip.num_frames} frames at {clip.fps:g} fps ({clip.duration:.1f} s)")
+    motion = clip.motion
+    height = float(motion.skeleton.rest_positions()[:, 2].ptp())
+    print(f"wrote {out}: {motion.num_frames} frames at {motion.fps:g} fps ({motion.duration:.1f} s); "
+          f"read as {clip.units} (the skeleton stands {height:.2f} m from toes to head)")
     return 0
 
 

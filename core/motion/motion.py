@@ -158,6 +158,28 @@ def load_motion_npz(path: str | os.PathLike) -> tuple[Motion, dict[str, np.ndarr
         raise MotionFormatError(f"{where}: fps is not a number") from exc
     if not (np.isfinite(fps) and 0 < fps <= 1000):
         raise MotionFormatError(f"{where}: fps must be in (0, 1000], got {fps}")
-    motion = Motion(arrays["rotations"], arrays["root_translation"], skeleton, fps)
+    root_translation = np.asarray(arrays["root_translation"])
+    skeleton, root_translation = _in_metres(skeleton, root_translation, where)
+    motion = Motion(arrays["rotations"], root_translation, skeleton, fps)
     own = {"joints", "joint_names", "parents", "fps", "rotations", "root_translation", "offsets"}
     return motion, {k: v for k, v in arrays.items() if k not in own}
+
+
+def _in_metres(skeleton: Skeleton, root_translation: np.ndarray, where: str) -> tuple[Skeleton, np.ndarray]:
+    """The file's skeleton and root in metres: a file whose skeleton is a person in
+    centimetres or millimetres (``core.motion.units``, from its largest rest span) is
+    scaled to metres, with a UnitsWarning that says so; one that is no person in any
+    unit is refused."""
+    import warnings
+
+    from core.motion.units import UnitsWarning, guess_metres_per_unit
+
+    span = float(np.ptp(skeleton.rest_positions(), axis=0).max())
+    factor, name = guess_metres_per_unit(span, where)
+    if factor == 1.0:
+        return skeleton, root_translation
+    warnings.warn(UnitsWarning(
+        f"{where}: its skeleton is {span:.4g} units tall, a person in {name}: read as {name} and scaled to metres "
+        f"(the format is metres; write it in metres to silence this)"), stacklevel=3)
+    return Skeleton(np.asarray(skeleton.offsets, dtype=np.float64) * factor), \
+        np.asarray(root_translation, dtype=np.float64) * factor

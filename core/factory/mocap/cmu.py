@@ -19,12 +19,12 @@ from core.io.bvh import BVHMotion, read_bvh
 from core.factory.mocap.cmu_mapping import (
     AXES_FROM_BVH,
     CMU_JOINT_FOR,
-    METRES_PER_UNIT,
     SKIPPED_CMU_JOINTS,
     SPINE3_BETWEEN,
 )
 from core.motion.motion import Motion
 from core.motion.resample import resample
+from core.motion.units import guess_metres_per_unit
 from core.skeleton import FOOT_JOINTS, JOINT_NAMES, NUM_JOINTS, PARENTS, Skeleton
 
 # A joint moving faster than this between two frames is a capture glitch (running toes reach
@@ -64,6 +64,7 @@ class MocapClip:
     floor_height_m: float        # where the floor was before it was moved to z = 0
     kept_source_frames: tuple[int, int]  # [start, stop) of the 24 fps frames kept
     source_frames: int
+    units: str = "centimetres"   # the file's length unit, read from its skeleton's height (bvh_units)
 
     @property
     def bone_lengths(self) -> np.ndarray:
@@ -100,6 +101,24 @@ def _joint_indices(bvh: BVHMotion) -> dict[str, int]:
     return {j.name: i for i, j in enumerate(bvh.joints)}
 
 
+def _rest_positions(bvh: BVHMotion) -> np.ndarray:
+    """(J, 3) every joint's (End Sites' too) rest position, file units and axes."""
+    rest = np.zeros((len(bvh.joints), 3))
+    for i, joint in enumerate(bvh.joints):
+        rest[i] = joint.offset if joint.parent < 0 else rest[joint.parent] + joint.offset
+    return rest
+
+
+def bvh_units(bvh: BVHMotion) -> tuple[float, str]:
+    """(metres per file unit, its name), read from the skeleton's rest height (Y up):
+    CMU's files are centimetres (152.8 units: toes to the head's End Site); a file in
+    metres or millimetres is read as such (``core.motion.units``), one whose height is no
+    person's in any of them is refused (MocapError)."""
+    rest = _rest_positions(bvh)
+    height = float(rest[:, 1].max() - rest[:, 1].min())
+    return guess_metres_per_unit(height, "the BVH file", MocapError)
+
+
 def motion_from_cmu_bvh(bvh: BVHMotion) -> Motion:
     """Map a CMU BVH onto the 22 joints in our axes and metres, at the file's frame rate.
 
@@ -121,14 +140,12 @@ def motion_from_cmu_bvh(bvh: BVHMotion) -> Motion:
 
     positions, rotations = bvh.forward_kinematics()  # (F, J, 3), (F, J, 3, 3) BVH axes
     a = AXES_FROM_BVH
-    positions = positions @ a.T * METRES_PER_UNIT
+    metres_per_unit, _ = bvh_units(bvh)
+    positions = positions @ a.T * metres_per_unit
     rotations = a @ rotations @ a.T
 
     # Rest positions (all rotations zero) give the offsets.
-    rest = np.zeros((len(bvh.joints), 3))
-    for i, joint in enumerate(bvh.joints):
-        rest[i] = joint.offset if joint.parent < 0 else rest[joint.parent] + joint.offset
-    rest = rest @ a.T * METRES_PER_UNIT
+    rest = _rest_positions(bvh) @ a.T * metres_per_unit
 
     chest, neck = (index[n] for n in SPINE3_BETWEEN)
     ours_rest = np.zeros((NUM_JOINTS, 3))
@@ -159,7 +176,7 @@ def cmu_joint_positions(bvh: BVHMotion) -> np.ndarray:
     (spine3: the chest-neck midpoint). The reference FK must reproduce."""
     index = _joint_indices(bvh)
     positions, _ = bvh.forward_kinematics()
-    positions = positions @ AXES_FROM_BVH.T * METRES_PER_UNIT
+    positions = positions @ AXES_FROM_BVH.T * bvh_units(bvh)[0]
     out = np.empty((positions.shape[0], NUM_JOINTS, 3))
     chest, neck = (index[n] for n in SPINE3_BETWEEN)
     for j, name in enumerate(JOINT_NAMES):
@@ -226,7 +243,7 @@ def load_cmu_clip(mocap_dir: str | os.PathLike, info: ClipInfo) -> MocapClip:
     translation = motion.root_translation - np.array([0.0, 0.0, floor])
     motion = Motion(motion.rotations, translation, motion.skeleton, motion.fps)
     motion = resample(motion, TARGET_FPS)
-    return MocapClip(info, motion, floor, (start, stop), bvh.values.shape[0])
+    return MocapClip(info, motion, floor, (start, stop), bvh.values.shape[0], bvh_units(bvh)[1])
 
 
 def try_load_cmu_clip(mocap_dir, info: ClipInfo) -> MocapClip | RejectedClip:

@@ -52,4 +52,4 @@ SKIPPED_CMU_JOINTS = ("lButtock", "rButtock")
 
 # BVH (Y up, facing +Z) -> ours (Z up, facing +Y).
 AXES_FROM_BVH = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
-METRES_PER_UNIT = 0.01
+METRES_PER_UNIT = 0.01  # CMU's files; any file's own unit is read from its skeleton (cmu.bvh_units)

@@ -5,14 +5,15 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from core.factory.mocap.cmu import ClipInfo, load_cmu_clip
-from core.motion.motion import Motion, save_motion_npz
+from core.factory.mocap.cmu import ClipInfo, MocapClip, load_cmu_clip
+from core.motion.motion import save_motion_npz
 
 
-def convert_bvh_file(source: str | os.PathLike, out: str | os.PathLike) -> Motion:
-    """Convert a CMU-skeleton BVH file with the same checks as the dataset loader."""
+def convert_bvh_file(source: str | os.PathLike, out: str | os.PathLike) -> MocapClip:
+    """Convert a CMU-skeleton BVH file with the same checks as the dataset loader; the
+    clip (its ``units``: the file's length unit, read from the skeleton's height)."""
     source = Path(source)
     info = ClipInfo(source.name, source.stem, source.stem.split("_")[0], source.parent.name, "")
     clip = load_cmu_clip(source.parent, info)
     save_motion_npz(out, clip.motion)
-    return clip.motion
+    return clip
