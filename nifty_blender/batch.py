@@ -167,6 +167,8 @@ def run(args, generator=None) -> list[str]:
             raise
         print(f"nifty batch: {name}: keyed '{action.name}' on '{inputs.armature_name}' "
               f"({job.seconds:.1f} s, generator {job.generator})", flush=True)
+        if job.frames_note:
+            print(f"nifty batch: warning: {name}: {job.frames_note}", file=sys.stderr, flush=True)
         if args.bvh:
             path = args.bvh
             if len(targets) > 1:

@@ -74,9 +74,10 @@ def gather_inputs(context, settings, action: str, *, target=None, armature=None,
         raise input_error(f"action must be one of {ACTIONS}, got {action!r}")
     target = target if target is not None else default_target(context, settings)
     armature = armature if armature is not None else default_armature(context, settings)
-    check_target(target, action)
-    if armature is None:
+    if target is None or armature is None:
+        check_target(target, action)  # no target: its message first
         raise input_error("no character: add one (NIFTY panel > Add NIFTY Character) or pick an armature")
+    check_target(target, action, armature, context.evaluated_depsgraph_get())
     char = character(armature, bone_map_choice(armature, context.scene))
     vertices, faces = mesh_world_arrays(target, context.evaluated_depsgraph_get())
     core("generate").check_mesh(vertices, faces)
@@ -155,6 +156,23 @@ def nifty_steps(i: Inputs):
 nifty_steps.generator_name = "nifty"
 
 
+def frames_note(scene, action, end_before: int) -> str | None:
+    """What the animator should know about where ``action``'s keys landed: before the
+    scene's frame range (they would never play), or past its end (the end was moved to
+    show them); None when they lie inside it."""
+    first, last = (int(round(x)) for x in action.frame_range)
+    notes = []
+    if first < scene.frame_start:
+        notes.append(f"the keys start at frame {first}, before the scene's start frame {scene.frame_start} "
+                     f"(they start at the current frame): frames {first}..{min(last, scene.frame_start - 1)} "
+                     "will not play; set the current frame inside the frame range and generate again, or move "
+                     "the Action in the NLA or Dope Sheet")
+    if last > end_before:
+        notes.append(f"the scene's end frame was moved from {end_before} to {scene.frame_end} to show the keys "
+                     f"(frames {first}..{last})")
+    return "; ".join(notes) or None
+
+
 # --------------------------------------------------------------------------------------
 # The job
 
@@ -173,6 +191,8 @@ class GenerationJob:
         self.seconds = 0.0
         self._loop = None
         self._generator = generator if generator is not None else nifty_steps
+        #: after apply: a warning about where the keys landed (outside the frame range), or None
+        self.frames_note: str | None = None
         #: the generator's name ("nifty" for the product's), for reports
         self.generator = str(getattr(self._generator, "generator_name", getattr(self._generator, "__name__", "?")))
 
@@ -230,6 +250,10 @@ class GenerationJob:
         if obj is None:
             raise input_error(f"the character '{i.armature_name}' was deleted during the generation")
         name = f"NIFTY {i.action.capitalize()} {i.target_name}"
-        return apply_motion(context, obj, motion, name, i.frame_start, i.push_to_nla, i.character,
-                            clean_up_feet=i.clean_up_feet, finishing=(i.action, i.vertices, i.faces),
-                            duration_s=i.duration_s)
+        scene = context.scene
+        end_before = scene.frame_end
+        action, kept = apply_motion(context, obj, motion, name, i.frame_start, i.push_to_nla, i.character,
+                                    clean_up_feet=i.clean_up_feet, finishing=(i.action, i.vertices, i.faces),
+                                    duration_s=i.duration_s)
+        self.frames_note = frames_note(scene, action, end_before)
+        return action, kept

@@ -40,7 +40,7 @@ def why_not_generate(context, action: str) -> str | None:
     armature = default_armature(context, settings)
     if armature is None:
         return "Pick a Character (an armature), or add one with Add NIFTY Character"
-    if armature.library is not None or armature.data.library is not None:
+    if armature.library is not None:  # linked, not overridden (an override's own library is None)
         return f"'{armature.name}' is linked from a library: make a library override first"
     if bone_map_choice(armature, context.scene) == "AUTO":
         maps = available_bone_maps(context)
@@ -105,6 +105,8 @@ class _GenerateBase:
         if job.generator != "nifty":
             msg += f" [generator: {job.generator}]"
         self.report({"INFO"}, msg)
+        if job.frames_note:
+            self.report({"WARNING"}, job.frames_note[0].upper() + job.frames_note[1:])
         return {"FINISHED"}
 
     # -- synchronous (redo panel, scripts, background) ---------------------------------
@@ -255,6 +257,8 @@ class NIFTY_OT_apply_candidate(bpy.types.Operator):
         runtime.state().last_job = job
         context.window_manager.nifty.last_action = action.name
         self.report({"INFO"}, f"Keyed candidate {index} as '{action.name}'")
+        if job.frames_note:
+            self.report({"WARNING"}, job.frames_note[0].upper() + job.frames_note[1:])
         return {"FINISHED"}
 
 

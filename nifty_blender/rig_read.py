@@ -16,8 +16,10 @@ def check_armature(obj) -> None:
     """Raise RetargetError for armatures that cannot be keyed."""
     if obj is None or obj.type != "ARMATURE":
         raise RetargetError("choose an armature as the character (NIFTY panel > Character)")
-    if obj.library is not None or obj.data.library is not None:
-        lib = (obj.library or obj.data.library).filepath
+    # A library override is keyed on the override object (its armature data may stay
+    # linked: keying writes only the object's animation); a linked object is refused.
+    if obj.library is not None:
+        lib = obj.library.filepath
         raise RetargetError(
             f"Armature '{obj.name}' is linked from the library {lib!r} and cannot be animated here: "
             "make a library override (Object > Library Override > Make) or make it local, then try again"

@@ -154,8 +154,21 @@ def mesh_triangles(mesh, co: np.ndarray | None = None) -> np.ndarray:
     return out
 
 
-def check_target(obj, action: str) -> None:
-    """Raise MeshError/InputError for targets that cannot be used (before any heavy work)."""
+def is_body_of(obj, armature) -> bool:
+    """True when ``obj`` is deformed by ``armature`` (an Armature modifier on it, or an
+    armature-deform parent): the character's own body, not something to sit on."""
+    if armature is None or obj is None:
+        return False
+    if obj.parent is armature and obj.parent_type == "ARMATURE":
+        return True
+    return any(m.type == "ARMATURE" and m.object is armature for m in getattr(obj, "modifiers", ()))
+
+
+def check_target(obj, action: str, armature=None, depsgraph=None) -> None:
+    """Raise MeshError/InputError for targets that cannot be used (before any heavy work).
+    The faces are counted on the evaluated mesh (modifiers and Geometry Nodes applied: a
+    Screw or a node tree on an empty base mesh has faces), as :func:`mesh_world_arrays`
+    reads it; ``armature``: the character, whose own body is refused."""
     verb = "sit on" if action == "sit" else "lift"
     if obj is None:
         raise input_error(
@@ -167,8 +180,21 @@ def check_target(obj, action: str) -> None:
         raise mesh_error(
             f"the target '{obj.name}' has a negative (mirroring) scale, which turns its surface inside out: "
             "make the scale positive or apply it (Object > Apply > Scale), then generate again")
-    if len(obj.data.polygons) == 0:
-        raise mesh_error(f"the target '{obj.name}' has no faces: give it a surface (or pick another object)")
+    if is_body_of(obj, armature):
+        raise input_error(
+            f"the target '{obj.name}' is the body of the character '{armature.name}' (it deforms with it): "
+            f"pick the object to {verb} as the Target")
+    if depsgraph is None:
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+    mesh = obj.evaluated_get(depsgraph).data
+    if len(mesh.polygons) == 0:
+        after = " after its modifiers" if len(obj.modifiers) else ""
+        raise mesh_error(f"the target '{obj.name}' has no faces{after}: give it a surface (or pick another object)")
+    from .core_access import core
+
+    # cheap counts, before the mesh is read: each n-gon makes (corners - 2) triangles
+    core("mesh_file").check_mesh_size(len(mesh.vertices), len(mesh.loops) - 2 * len(mesh.polygons),
+                                      f"the target '{obj.name}'")
 
 
 # --------------------------------------------------------------------------------------
