@@ -103,12 +103,22 @@ def _run(args: argparse.Namespace) -> int:
     model = build_model(args.model, args.mocap_dir, args.humor_weights)
     config = DatasetConfig(args.action, args.seed, args.trees_per_anchor, rollout=rollout_config(args.action))
 
-    def progress(unit, stats):
-        if not args.quiet:
-            print(f"unit {unit}: {stats['anchor']} {stats['sequences']} sequences in {stats['seconds']:.1f} s",
-                  file=sys.stderr)
+    from core.factory.progress import Progress
 
-    res = run_units(args.out, anchors, model, config, shard, progress)
+    bar = Progress(0, f"data {args.action}", unit="unit", enabled=False if args.quiet else None)
+    grown = [0]
+
+    def started(pending):
+        bar.total = pending
+
+    def progress(unit, stats):
+        grown[0] += stats["sequences"]
+        if not args.quiet:
+            bar.write(f"unit {unit}: {stats['anchor']} {stats['sequences']} sequences in {stats['seconds']:.1f} s")
+        bar.update(1, postfix=f"{grown[0]} sequences")
+
+    with bar:
+        res = run_units(args.out, anchors, model, config, shard, progress, started)
     minutes = (time.perf_counter() - start) / 60
     print(f"{args.out}: {res['units_done']} units done, {res['units_skipped']} already there, "
           f"{res['sequences']} sequences, {res['sequences'] / max(minutes, 1e-9):.0f} sequences/minute "

@@ -26,7 +26,7 @@ RUNTIME_LAYERS = (
     ("core.generate",),
 )
 FACTORY_LAYERS = (
-    ("core.factory.pictures", "core.factory.mocap", "core.factory.body_proxies"),
+    ("core.factory.pictures", "core.factory.mocap", "core.factory.body_proxies", "core.factory.progress"),
     ("core.factory.metrics", "core.factory.data"),
     ("core.factory.training", "core.factory.anchors"),
     ("core.factory.prior",),

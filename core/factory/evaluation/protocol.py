@@ -75,26 +75,33 @@ def evaluate_scenes(models: InteractionModels, scenes: list[TestScene], action: 
     """Generate every scene (``run.samples`` candidates) and score the kept ones."""
     if run.front not in FRONT_MODES:
         raise ValueError(f"front must be one of {FRONT_MODES}, got {run.front!r}")
+    from core.factory.progress import Progress
+
     ranked = models.settings.contact_weight > 0 and models.settings.guidance > 0
     out = []
-    for i, scene in enumerate(scenes):
-        t0 = time.perf_counter()
-        res = run_scene(models, scene, action, run, i)
-        seconds = time.perf_counter() - t0
-        obj = object_geometry(scene.vertices, scene.faces)
-        computed = {}
+    with Progress(len(scenes), f"eval {action}", unit="scene") as bar:
+        for i, scene in enumerate(scenes):
+            t0 = time.perf_counter()
+            res = run_scene(models, scene, action, run, i)
+            seconds = time.perf_counter() - t0
+            obj = object_geometry(scene.vertices, scene.faces)
+            computed = {}
 
-        def metrics_of(c: int) -> dict:
-            if c not in computed:
-                computed[c] = _metrics(res.motions[c], scene, action, run, obj)
-            return computed[c]
+            def metrics_of(c: int) -> dict:
+                if c not in computed:
+                    computed[c] = _metrics(res.motions[c], scene, action, run, obj)
+                return computed[c]
 
-        field_best = metrics_of(int(np.argmin(res.energies))) if ranked else None
-        front_right = run.front == "given" or res.fronts[res.best] == "+y"
-        out.append(SceneResult(metrics_of(res.best), metrics_of(0), float(res.scores[res.best]), float(res.scores[0]),
-                               seconds, field_best, front_right))
-        if log and ((i + 1) % 10 == 0 or i + 1 == len(scenes)):
-            log(f"  {i + 1}/{len(scenes)} scenes")
+            field_best = metrics_of(int(np.argmin(res.energies))) if ranked else None
+            front_right = run.front == "given" or res.fronts[res.best] == "+y"
+            out.append(SceneResult(metrics_of(res.best), metrics_of(0), float(res.scores[res.best]), float(res.scores[0]),
+                                   seconds, field_best, front_right))
+            if log and ((i + 1) % 10 == 0 or i + 1 == len(scenes)):
+                if bar.enabled:
+                    bar.write(f"  {i + 1}/{len(scenes)} scenes")
+                else:
+                    log(f"  {i + 1}/{len(scenes)} scenes")
+            bar.update(1)
     return out
 
 

@@ -79,10 +79,15 @@ def penetration_depth(
     if len(joints) == 0 or len(points) == 0:
         return 0.0, 0
     points = np.asarray(points, dtype=np.float64)
-    bound = depth_bounds(capsules.inflated(allowance), joints, points, points_tree)  # (F, P); 0: outside
-    frame_bound = bound.max(axis=1)
     if method not in PENETRATION_METHODS:
         raise InputError(f"unknown penetration method {method!r}: choose one of {', '.join(PENETRATION_METHODS)}")
+    grown = capsules.inflated(allowance)
+    tree = points_tree if points_tree is not None else scipy.spatial.cKDTree(points)
+    # Each frame's bound first, a chunk of frames at a time (memory bounded: the (F, P)
+    # bounds of a 100,000-frame motion were 1.6 GB, their ball queries' lists 20 GB);
+    # the per-point bounds of a frame are made again when its exact query needs them.
+    frame_bound = np.concatenate([depth_bounds(grown, joints[c:c + _BOUND_CHUNK], points, tree).max(axis=1)
+                                  for c in range(0, len(joints), _BOUND_CHUNK)])
     sdf = _sdf_for(body.faces, body.num_vertices) if method == "pseudonormal" else None
     order = [f for f in np.argsort(-frame_bound, kind="stable") if frame_bound[f] > 0.0]
     deepest, queried = 0.0, 0
@@ -91,8 +96,9 @@ def penetration_depth(
         if frame_bound[batch[0]] <= deepest:
             break  # this frame, and every later one, cannot go deeper
         vertices, _ = skin(*body.tensors, local_rotations[batch], root_translation[batch])
-        for f, verts in zip(batch, vertices.numpy()):
-            ask = bound[f] > deepest
+        batch_bound = depth_bounds(grown, joints[batch], points, tree)  # (B, P), as the chunk's rows
+        for verts, f_bound in zip(vertices.numpy(), batch_bound):
+            ask = f_bound > deepest
             if not ask.any():
                 continue
             if sdf is not None:
@@ -100,7 +106,7 @@ def penetration_depth(
                 # "inside"; no point is deeper inside the body than inside the grown
                 # capsules that contain it, so the bound caps such errors, and a point
                 # that would set a new deepest is confirmed by the winding number
-                depths = np.minimum(-sdf.signed_distance(verts, points[ask]), bound[f, ask])
+                depths = np.minimum(-sdf.signed_distance(verts, points[ask]), f_bound[ask])
                 claim = depths > deepest
                 depth = BodySurface(verts, body.faces).penetration_depth(points[ask][claim]) if claim.any() else 0.0
             else:
@@ -139,6 +145,7 @@ def depth_bounds(grown: BodyCapsules, joints: np.ndarray, points: np.ndarray, tr
 
 
 _FRAME_BATCH = 8  # frames skinned together
+_BOUND_CHUNK = 256  # frames whose capsule bounds are made together
 
 
 _SDF_CACHE: dict[bytes, PseudonormalSDF] = {}

@@ -164,17 +164,24 @@ def shard_path(out: Path, manifest: dict, unit: int) -> Path:
 
 
 def run_units(out: Path, anchors: list[AnchorPose], model, config: DatasetConfig, shard: tuple[int, int] = (0, 1),
-              progress=None) -> dict:
-    """Generate every unit of this process's share that is not yet on disk."""
+              progress=None, started=None) -> dict:
+    """Generate every unit of this process's share that is not yet on disk.
+    ``started(pending)``: told how many units are left to grow, before the first;
+    ``progress(unit, stats)``: after each."""
     manifest = prepare_dataset_dir(out, anchors, config, getattr(model, "name", "matching"))
     index, count = shard
     done = skipped = sequences = 0
     start = time.perf_counter()
+    pending = []
     for unit in range(index, manifest["units"], count):
         path = shard_path(out, manifest, unit)
         if path.exists() or path.with_suffix(".empty").exists():
             skipped += 1
-            continue
+        else:
+            pending.append((unit, path))
+    if started is not None:
+        started(len(pending))
+    for unit, path in pending:
         data, stats = generate_unit(unit, anchors, model, config)
         _write_json(path.with_suffix(".json"), stats)
         if data is not None:

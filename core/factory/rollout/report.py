@@ -108,7 +108,11 @@ def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int =
     rng = np.random.default_rng(seed)
     per_file = max(1, sample // max(1, len(files)))
     skate, pen, still, last_err, surface_jobs = [], [], [], [], []
+    from core.factory.progress import Progress
+
+    bar = Progress(len(files), "data-report: shards", unit="shard")
     for p in files:
+        bar.update(1)
         sh = InteractionShard.load(p)
         st = json.loads(p.with_suffix(".json").read_text())
         counts[p.parent.name] += len(sh)
@@ -139,6 +143,7 @@ def data_report(root: str | Path, *, sample: int = SAMPLE_SEQUENCES, seed: int =
                 run = run + 1 if s else 0
                 best = max(best, run)
             still.append(best / 30.0)
+    bar.close()
     surface = _surface_figures(surface_jobs, surface_sample, rng)
     start_d = np.concatenate(start_d) if start_d else np.zeros(0)
     bearings = np.concatenate(bearings) if bearings else np.zeros(0)
@@ -179,8 +184,12 @@ def _surface_figures(jobs: list[tuple[Path, int]], count: int, rng: np.random.Ge
     if not jobs or count <= 0:
         return {"sampled": 0}
     picks = sorted(rng.choice(len(jobs), min(count, len(jobs)), replace=False).tolist())
+    from core.factory.progress import Progress
+
     pen, d2o, shards = [], [], {}
+    bar = Progress(len(picks), "data-report: body surface", unit="motion")
     for k in picks:
+        bar.update(1)
         path, row = jobs[k]
         if path not in shards:  # the shard's motions memory-mapped, not read again whole
             with np.load(path, allow_pickle=False) as d:
@@ -194,6 +203,7 @@ def _surface_figures(jobs: list[tuple[Path, int]], count: int, rng: np.random.Ge
         m = compute_metrics(motion, action=str(small["action"]), obj=geometry, penetration_method="pseudonormal")
         pen.append(m.penetration_m)
         d2o.append(m.d2o_m)
+    bar.close()
     pen, d2o = np.array(pen), np.array(d2o)
     return {"sampled": len(picks),
             "approach_penetration_share_at_most_2cm": float((pen <= 0.02).mean()),

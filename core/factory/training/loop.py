@@ -7,8 +7,10 @@ rank takes its slice, so N processes with batch B/N reproduce one process with b
 (DDP averages the gradients of equal slices = the gradient of the global mean).
 
 Checkpoints (``checkpoint.pt``: model, optimiser, scheduler, step, loss history) are
-written atomically every ``checkpoint_every`` steps and at the end; a run started
-again with the same output folder resumes from it.
+written atomically every ``checkpoint_every`` steps and at the end, each with the loss
+curve beside it (``loss.png``); a run started again with the same output folder resumes
+from it. On a terminal a progress bar with an ETA and the recent loss is drawn
+(``core.factory.progress``; nothing when stderr is a file or a pipe).
 """
 
 from __future__ import annotations
@@ -22,6 +24,9 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch import nn
+
+
+LOSS_PICTURE = "loss.png"  # the loss curve, written beside the checkpoint with it
 
 
 @dataclass(frozen=True)
@@ -127,38 +132,47 @@ def run_training(
         tmp = ckpt.with_name(ckpt.name + ".tmp")
         torch.save(state, tmp)
         os.replace(tmp, ckpt)
+        from core.factory.pictures.loss_plot import plot_loss
 
-    part = None
+        plot_loss(losses, ckpt.with_name(LOSS_PICTURE))
+
+    from core.factory.progress import Progress
+
     t0 = time.perf_counter()
     module.train()
-    for step in range(start, config.steps):
-        # dropout etc. draw from the global RNG: seed it per step for reproducible runs
-        torch.manual_seed(config.seed * 1_000_003 + step)
-        part = rank_slice(config.batch_size, dist_info)
-        loss = loss_for_step(model, step, part)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        if config.grad_clip:
-            nn.utils.clip_grad_norm_(module.parameters(), config.grad_clip)
-        opt.step()
-        if sched is not None:
-            sched.step()
-        value = loss.detach()
-        if dist_info.world > 1:
-            import torch.distributed as dist
+    with Progress(config.steps - start, f"train {type(module).__name__}", unit="step",
+                  enabled=None if dist_info.is_main else False) as bar:
+        for step in range(start, config.steps):
+            # dropout etc. draw from the global RNG: seed it per step for reproducible runs
+            torch.manual_seed(config.seed * 1_000_003 + step)
+            part = rank_slice(config.batch_size, dist_info)
+            loss = loss_for_step(model, step, part)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if config.grad_clip:
+                nn.utils.clip_grad_norm_(module.parameters(), config.grad_clip)
+            opt.step()
+            if sched is not None:
+                sched.step()
+            value = loss.detach()
+            if dist_info.world > 1:
+                import torch.distributed as dist
 
-            dist.all_reduce(value)
-            value = value / dist_info.world
-        losses.append(float(value))
-        done = step + 1
-        if log and dist_info.is_main and (done % config.log_every == 0 or done == config.steps):
-            recent = np.mean(losses[-config.log_every:])
-            log(f"step {done}/{config.steps} loss {recent:.5f} ({time.perf_counter() - t0:.0f} s)")
-        if done % config.checkpoint_every == 0 or done == config.steps:
-            save(done)
+                dist.all_reduce(value)
+                value = value / dist_info.world
+            losses.append(float(value))
+            done = step + 1
+            bar.update(1, postfix=f"loss {np.mean(losses[-config.log_every:]):.5f}")
+            if log and dist_info.is_main and (done % config.log_every == 0 or done == config.steps):
+                recent = np.mean(losses[-config.log_every:])
+                line = f"step {done}/{config.steps} loss {recent:.5f} ({time.perf_counter() - t0:.0f} s)"
+                if bar.enabled:
+                    bar.write(line)  # above the bar
+                else:
+                    log(line)
+            if done % config.checkpoint_every == 0 or done == config.steps:
+                save(done)
     return losses
-
-
 
 
 def training_device(config: TrainConfig) -> torch.device:
