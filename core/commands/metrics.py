@@ -24,6 +24,11 @@ from core.factory.metrics.approach import ACTIONS
 from core.factory.metrics.penetration import PENETRATION_METHODS
 
 
+# Longest motion scored (10 min at 30 fps): memory stays bounded whatever the length (the
+# penetration bound is made a chunk of frames at a time), but the time grows with it.
+MAX_METRICS_FRAMES = 18_000
+
+
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("metrics", help="foot skate, D2O, penetration, skeleton distance, contact IoU")
     p.add_argument("--motion", type=Path, nargs="+", required=True, help="motion .npz files")
@@ -89,12 +94,19 @@ def run(
     from core.factory.metrics.evaluate import compute_metrics, summarize
     from core.factory.metrics.object_geometry import object_geometry
 
+    motions = [(path, _load_motion(path)) for path in motion_paths]  # every file checked before any work
+    for path, motion in motions:
+        if motion.num_frames > MAX_METRICS_FRAMES:
+            raise InputError(
+                f"{path} has {motion.num_frames:,} frames ({motion.duration / 60:.1f} min at {motion.fps:g} fps): the "
+                f"metrics score one interaction motion (150 frames), at most {MAX_METRICS_FRAMES:,} frames "
+                f"({MAX_METRICS_FRAMES / 30 / 60:.0f} min at 30 fps) each; the exact penetration test alone takes "
+                "about 1 s per 10 frames of approach. Cut out the interaction to score and save it as its own file")
     vertices, faces = load_mesh(mesh_path)
     obj = object_geometry(vertices, faces, seed=seed)
     anchors = load_anchors(anchors_path) if anchors_path is not None else None
     results = []
-    for path in motion_paths:
-        motion = _load_motion(path)
+    for path, motion in motions:
         m = compute_metrics(motion, action=action, anchors=anchors, obj=obj, object_to_world=object_to_world,
                             body_shape=body_shape, approach=approach, contact_tolerance=contact_tolerance,
                             penetration_method=penetration_method)

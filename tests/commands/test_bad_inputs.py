@@ -198,6 +198,7 @@ def motion_files(files):
         "no_frames": {"joints": d["joints"][:0], "rotations": d["rotations"][:0], "root_translation": d["root_translation"][:0]},
         "zero_quaternions": {"rotations": d["rotations"] * 0},
         "fps_nan": {"fps": np.float64("nan")},
+        "too_long": {k: np.concatenate([d[k]] * 121) for k in ("joints", "rotations", "root_translation")},
     }
     for name, change in bad.items():
         np.savez(files / f"m_{name}.npz", **{**d, **change})
@@ -212,6 +213,7 @@ METRICS_CASES = [
     ("zero_quaternions", "all-zero quaternions"),
     ("fps_nan", "fps must be"),
     ("garbage", "cannot read motion file"),
+    ("too_long", "has 18,150 frames (10.1 min at 30 fps): the metrics score one interaction motion"),
 ]
 
 
