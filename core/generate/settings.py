@@ -55,10 +55,36 @@ class GenerationSettings:
             settings = cls(**values)
         except (OSError, ValueError, TypeError) as exc:
             raise WeightsError(f"{path} is not a valid settings file: {exc}") from exc
-        for name, value in asdict(settings).items():
-            if isinstance(value, float) and not math.isfinite(value):
-                raise WeightsError(f"{path}: {name} must be a finite number, got {value}")
-        return settings
+        return settings.checked(path)
+
+    def checked(self, where) -> "GenerationSettings":
+        """These settings with every value of its field's type and in its range (ints
+        given for floats become floats); WeightsError naming the file and the value."""
+        from core.generate.limits import CFG_RANGE, GUIDANCE_RANGE, MAX_STEPS
+
+        out = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            kind = f.type if isinstance(f.type, str) else f.type.__name__
+            ok = {"bool": isinstance(value, bool), "int": isinstance(value, int) and not isinstance(value, bool),
+                  "float": isinstance(value, (int, float)) and not isinstance(value, bool),
+                  "str": isinstance(value, str)}.get(kind, True)
+            if not ok:
+                raise WeightsError(f"{where}: {f.name} must be {'a' if kind != 'int' else 'an'} {kind}, got {value!r}")
+            if kind == "float":
+                value = float(value)
+                if not math.isfinite(value):
+                    raise WeightsError(f"{where}: {f.name} must be a finite number, got {value}")
+            out[f.name] = value
+        ranges = {"steps": (1, MAX_STEPS), "guidance": GUIDANCE_RANGE, "cfg": CFG_RANGE, "guidance_iterations": (0, 100),
+                  "start_distance": (0.0, 5.0), "anchor_weight": (0.0, math.inf), "contact_weight": (0.0, math.inf),
+                  "contact_tolerance": (0.0, 1.0)}
+        for name, (lo, hi) in ranges.items():
+            if not lo <= out[name] <= hi:
+                raise WeightsError(f"{where}: {name} must be between {lo} and {hi}, got {out[name]}")
+        if out["gradient"] not in ("x0", "input"):
+            raise WeightsError(f"{where}: gradient must be 'x0' or 'input', got {out['gradient']!r}")
+        return replace(self, **out)
 
     def write(self, folder: str | Path) -> None:
         (Path(folder) / SETTINGS_FILE).write_text(json.dumps(asdict(self), indent=2) + "\n")

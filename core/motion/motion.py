@@ -121,46 +121,54 @@ def load_motion_npz(path: str | os.PathLike) -> tuple[Motion, dict[str, np.ndarr
     Files without ``offsets`` (written by other tools) get a skeleton whose offsets are
     measured from the first frame's joints; then ``joints`` must be present.
     """
+    where = f"motion file {os.fspath(path)!r}"
     try:
         with np.load(os.fspath(path), allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise MotionFormatError(f"cannot read motion file {os.fspath(path)!r}: {exc}") from exc
+    except MemoryError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a corrupt archive or .npy header raises many kinds (zip, tokenize, ...)
+        raise MotionFormatError(f"cannot read {where}: {str(exc)[:300] or type(exc).__name__}") from exc
     for key in ("rotations", "root_translation"):
         if key not in arrays:
-            raise MotionFormatError(f"motion file {os.fspath(path)!r} has no {key!r} array")
+            raise MotionFormatError(f"{where} has no {key!r} array")
     names = arrays.get("joint_names")
-    if names is not None and tuple(str(n) for n in names) != JOINT_NAMES:
-        raise MotionFormatError(f"motion file {os.fspath(path)!r} is not on the 22-joint skeleton")
-    where = f"motion file {os.fspath(path)!r}"
-    rotations = np.asarray(arrays["rotations"])
+    if names is not None and (np.ndim(names) != 1 or tuple(str(n) for n in names) != JOINT_NAMES):
+        raise MotionFormatError(f"{where} is not on the 22-joint skeleton")
+    rotations = _numbers(arrays, "rotations", where)
     if rotations.ndim != 3 or rotations.shape[1:] != (NUM_JOINTS, 4) or rotations.shape[0] < 1:
         raise MotionFormatError(f"{where}: rotations must be (frames >= 1, {NUM_JOINTS}, 4), got {rotations.shape}")
     if len(rotations) > MAX_FILE_FRAMES:
         raise MotionFormatError(f"{where} has {len(rotations):,} frames; at most {MAX_FILE_FRAMES:,} are read")
-    norms = np.linalg.norm(np.asarray(rotations, np.float64), axis=-1)
+    norms = np.linalg.norm(rotations, axis=-1)
     if not np.isfinite(norms).all() or (norms < 1e-6).any():
         raise MotionFormatError(f"{where}: its rotations hold NaN, inf or all-zero quaternions (w, x, y, z)")
+    root_translation = _numbers(arrays, "root_translation", where)
+    if root_translation.shape != (len(rotations), 3) or not np.isfinite(root_translation).all():
+        raise MotionFormatError(f"{where}: root_translation must be ({len(rotations)}, 3) finite metres to match the "
+                                f"rotations, got shape {root_translation.shape}")
     if "offsets" in arrays:
-        offsets = np.asarray(arrays["offsets"])
-        if offsets.shape != (NUM_JOINTS, 3) or not np.isfinite(offsets.astype(np.float64)).all():
+        offsets = _numbers(arrays, "offsets", where)
+        if offsets.shape != (NUM_JOINTS, 3) or not np.isfinite(offsets).all():
             raise MotionFormatError(f"{where}: offsets must be ({NUM_JOINTS}, 3) finite metres, got shape {offsets.shape}")
         skeleton = Skeleton(offsets)
     elif "joints" in arrays:
         from core.motion.offsets import skeleton_from_posed_joints
 
-        skeleton = skeleton_from_posed_joints(arrays["joints"][0], arrays["rotations"][0])
+        joints = _numbers(arrays, "joints", where)
+        if joints.ndim != 3 or joints.shape[1:] != (NUM_JOINTS, 3) or len(joints) < 1 or not np.isfinite(joints[0]).all():
+            raise MotionFormatError(f"{where}: joints must be (frames, {NUM_JOINTS}, 3) finite metres, got {joints.shape}")
+        skeleton = skeleton_from_posed_joints(joints[0], rotations[0])
     else:
-        raise MotionFormatError(f"motion file {os.fspath(path)!r} has neither 'offsets' nor 'joints'")
+        raise MotionFormatError(f"{where} has neither 'offsets' nor 'joints'")
     try:
         fps = float(arrays.get("fps", 30.0))
     except (TypeError, ValueError) as exc:
         raise MotionFormatError(f"{where}: fps is not a number") from exc
     if not (np.isfinite(fps) and 0 < fps <= 1000):
         raise MotionFormatError(f"{where}: fps must be in (0, 1000], got {fps}")
-    root_translation = np.asarray(arrays["root_translation"])
     skeleton, root_translation = _in_metres(skeleton, root_translation, where)
-    motion = Motion(arrays["rotations"], root_translation, skeleton, fps)
+    motion = Motion(rotations, root_translation, skeleton, fps)
     own = {"joints", "joint_names", "parents", "fps", "rotations", "root_translation", "offsets"}
     return motion, {k: v for k, v in arrays.items() if k not in own}
 
@@ -183,3 +191,11 @@ def _in_metres(skeleton: Skeleton, root_translation: np.ndarray, where: str) -> 
         f"(the format is metres; write it in metres to silence this)"), stacklevel=3)
     return Skeleton(np.asarray(skeleton.offsets, dtype=np.float64) * factor), \
         np.asarray(root_translation, dtype=np.float64) * factor
+
+
+def _numbers(arrays: dict, key: str, where: str) -> np.ndarray:
+    """``arrays[key]`` as float64, or MotionFormatError (text, complex numbers, ...)."""
+    a = np.asarray(arrays[key])  # a member that is no .npy is read as bytes
+    if a.dtype.kind not in "biuf":
+        raise MotionFormatError(f"{where}: {key} must hold numbers, got {a.dtype} values")
+    return np.asarray(a, dtype=np.float64)

@@ -1,6 +1,8 @@
 """Skeleton, FK, mirroring, the 336-number state, canonical frames, resampling, the
 motion file format."""
 
+import re
+
 import numpy as np
 import pytest
 import torch
@@ -232,3 +234,41 @@ def test_resampling_refuses_a_motion_that_would_not_fit_in_memory():
     slow = Motion(rot, np.zeros((3, 3)), Skeleton.template(), fps=1e-9)  # a BVH "Frame Time: 1e9"
     with pytest.raises(MotionFormatError, match="Frame Time"):
         resample(slow, 30.0)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"joint_names": np.array("pelvis")}, "not on the 22-joint skeleton"),           # a 0-d array (fuzzing)
+    ({"rotations": np.full((3, 22, 4), "x")}, "rotations must hold numbers"),
+    ({"root_translation": np.zeros((2, 3))}, "root_translation must be (3, 3)"),
+    ({"offsets": None, "joints": np.float64(1.0)}, "joints must be (frames, 22, 3)"),
+    ({"offsets": None, "joints": np.full((3, 22, 3), "nonsense")}, "joints must hold numbers"),
+], ids=["names-0d", "rotations-text", "root-rows", "joints-0d", "joints-text"])
+def test_motion_files_the_fuzzer_broke_are_refused(tmp_path, change, message):
+    """tools/fuzz_inputs.py found these raising TypeError/IndexError/ValueError."""
+    m = random_motion(frames=3)
+    save_motion_npz(tmp_path / "m.npz", m)
+    d = dict(np.load(tmp_path / "m.npz"))
+    d.update({k: v for k, v in change.items() if v is not None})
+    for k in [k for k, v in change.items() if v is None]:
+        del d[k]
+    np.savez(tmp_path / "bad.npz", **d)
+    with pytest.raises(MotionFormatError, match=re.escape(message)):
+        load_motion_npz(tmp_path / "bad.npz")
+
+
+def test_a_corrupt_npy_header_is_a_motion_format_error(tmp_path):
+    import io
+    import zipfile
+
+    save_motion_npz(tmp_path / "m.npz", random_motion(frames=3))
+    with zipfile.ZipFile(tmp_path / "m.npz") as z:
+        members = {n: z.read(n) for n in z.namelist()}
+    members["rotations.npy"] = members["rotations.npy"].replace(b"'shape': (", b"'shape': ((", 1)  # TokenError in numpy
+    members["fps.npy"] = b"no npy magic"                                                         # read as bytes
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for n, b in members.items():
+            z.writestr(n, b)
+    (tmp_path / "bad.npz").write_bytes(buf.getvalue())
+    with pytest.raises(MotionFormatError, match="cannot read motion file"):
+        load_motion_npz(tmp_path / "bad.npz")
