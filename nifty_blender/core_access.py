@@ -25,6 +25,7 @@ CORE_MODULES: dict[str, str] = {
     "skeleton": "skeleton",              # the template skeleton, forward kinematics, FOOT_JOINTS
     "generate": "generate",              # GenerationRequest, generate_interaction_steps, check_mesh
     "mesh_file": "geometry.mesh_file",   # the caps on a target's size (check_mesh_size)
+    "limits": "generate.limits",         # the sampling settings' ranges (check_settings)
     "finish": "generate.finish",         # Clean Up Feet: soles on the floor, planted feet held
     "resample": "motion.resample",       # a Motion at the scene's frame rate
     "retime": "motion.retime",           # a Motion made to last the Duration (the approach stretched)

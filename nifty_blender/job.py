@@ -82,6 +82,8 @@ def gather_inputs(context, settings, action: str, *, target=None, armature=None,
     vertices, faces = mesh_world_arrays(target, context.evaluated_depsgraph_get())
     core("generate").check_mesh(vertices, faces)
     core("retime").check_duration(settings.duration)
+    core("limits").check_settings(int(settings.candidates), int(settings.seed), int(settings.steps),
+                                  float(settings.guidance), float(settings.cfg))
     if getattr(settings, "start_mode", "CHARACTER") == "EMPTY":
         if settings.start_empty is None:
             raise input_error("Start is set to an Empty but none is picked: pick one or set Start to Character")

@@ -232,9 +232,10 @@ def front_to_world(obj, front: str) -> str:
         return "auto"
     sign = -1.0 if front.startswith("NEG") else 1.0
     axis = {"X": 0, "Y": 1}[front[-1]]
-    d = np.array(obj.matrix_world, dtype=np.float64)[:3, axis] * sign
-    d = d[:2]
-    if np.linalg.norm(d) < 1e-9:
+    full = np.array(obj.matrix_world, dtype=np.float64)[:3, axis] * sign
+    d = full[:2]
+    # within 0.06 degrees of vertical (Blender's float32 matrices leave ~1e-8 of a turned axis)
+    if np.linalg.norm(d) < 1e-3 * max(float(np.linalg.norm(full)), 1e-12):
         raise input_error(f"the object's front axis {front} points straight up or down; pick another axis")
     if abs(d[0]) > abs(d[1]):
         return "+x" if d[0] > 0 else "-x"

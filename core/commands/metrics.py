@@ -100,8 +100,8 @@ def run(
             raise InputError(
                 f"{path} has {motion.num_frames:,} frames ({motion.duration / 60:.1f} min at {motion.fps:g} fps): the "
                 f"metrics score one interaction motion (150 frames), at most {MAX_METRICS_FRAMES:,} frames "
-                f"({MAX_METRICS_FRAMES / 30 / 60:.0f} min at 30 fps) each; the exact penetration test alone takes "
-                "about 1 s per 10 frames of approach. Cut out the interaction to score and save it as its own file")
+                f"({MAX_METRICS_FRAMES / 30 / 60:.0f} min at 30 fps) each (the exact penetration test takes about 30 s "
+                "per 1,000 frames on 2 cores). Cut out the interaction to score and save it as its own file")
     vertices, faces = load_mesh(mesh_path)
     obj = object_geometry(vertices, faces, seed=seed)
     anchors = load_anchors(anchors_path) if anchors_path is not None else None

@@ -30,22 +30,28 @@ def check_request(request) -> None:
     ``GenerationRequest`` outside it."""
     if request.action not in ("sit", "lift"):
         raise InputError(f"action must be 'sit' or 'lift', got {request.action!r}")
-    if isinstance(request.num_samples, bool) or not isinstance(request.num_samples, (int, np.integer)):
-        raise InputError(f"the number of candidates must be a whole number, got {request.num_samples!r}")
-    _in_range("the number of candidates", int(request.num_samples), 1, MAX_SAMPLES)
-    if isinstance(request.seed, bool) or not isinstance(request.seed, (int, np.integer)):
-        raise InputError(f"the seed must be a whole number, got {request.seed!r}")
-    _in_range("the seed", int(request.seed), 0, MAX_SEED)
-    if request.steps is not None:
-        _in_range("the number of steps", int(request.steps), 1, MAX_STEPS)
-    if request.guidance is not None:
-        _in_range("the guidance strength", float(request.guidance), *GUIDANCE_RANGE)
-    if request.cfg is not None:
-        _in_range("the classifier-free guidance scale", float(request.cfg), *CFG_RANGE)
+    check_settings(request.num_samples, request.seed, request.steps, request.guidance, request.cfg)
     if request.facing_deg is not None and not math.isfinite(float(request.facing_deg)):
         raise InputError(f"the facing must be a finite angle in degrees, got {request.facing_deg}")
     if request.start_xy is not None and not np.isfinite(np.asarray(request.start_xy, dtype=np.float64)).all():
         raise InputError(f"the start must be a finite (x, y) in metres, got {request.start_xy}")
+
+
+def check_settings(num_samples, seed, steps=None, guidance=None, cfg=None) -> None:
+    """The sampling settings' ranges (None: the weights' default), InputError naming the
+    range: the request's check, and the add-on's at its door (whatever generator runs)."""
+    if isinstance(num_samples, bool) or not isinstance(num_samples, (int, np.integer)):
+        raise InputError(f"the number of candidates must be a whole number, got {num_samples!r}")
+    _in_range("the number of candidates", int(num_samples), 1, MAX_SAMPLES)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise InputError(f"the seed must be a whole number, got {seed!r}")
+    _in_range("the seed", int(seed), 0, MAX_SEED)
+    if steps is not None:
+        _in_range("the number of steps", int(steps), 1, MAX_STEPS)
+    if guidance is not None:
+        _in_range("the guidance strength", float(guidance), *GUIDANCE_RANGE)
+    if cfg is not None:
+        _in_range("the classifier-free guidance scale", float(cfg), *CFG_RANGE)
 
 
 def int_in(lo: int, hi: int):
