@@ -113,6 +113,39 @@ def save_motion_npz(path: str | os.PathLike, motion: Motion, **extra: np.ndarray
 
 
 MAX_FILE_FRAMES = 1_000_000  # a motion file longer than this is no animation (9 hours at 30 fps)
+# No array of a motion file is larger (a million frames of joints are 264 MB as float32).
+MAX_ARRAY_BYTES = 4 << 30
+
+
+def _check_array_sizes(path, where: str) -> None:
+    """Before numpy allocates anything: every array's header (shape x dtype) must fit in
+    the bytes its member holds and under MAX_ARRAY_BYTES (a corrupt header asked numpy for
+    112 GiB: tools/fuzz_inputs.py). Files that are no zip are left to np.load's message."""
+    from numpy.lib import format as npy
+
+    if not zipfile.is_zipfile(path):
+        return
+    with zipfile.ZipFile(path) as z:
+        for info in z.infolist():
+            if not info.filename.endswith(".npy"):
+                continue
+            with z.open(info) as f:
+                version = npy.read_magic(f)
+                shape, _, dtype = (npy.read_array_header_1_0(f) if version == (1, 0) else
+                                   npy.read_array_header_2_0(f) if version == (2, 0) else
+                                   npy._read_array_header(f, version))
+            count = 1
+            for n in shape:
+                count *= int(n)
+            nbytes = count * dtype.itemsize
+            if nbytes < 0 or count < 0 or dtype.itemsize < 0:
+                raise MotionFormatError(f"cannot read {where}: its array {info.filename[:-4]!r} has a damaged header "
+                                        f"({shape} {dtype})")
+            if nbytes > min(info.file_size, MAX_ARRAY_BYTES):
+                raise MotionFormatError(
+                    f"cannot read {where}: its array {info.filename[:-4]!r} claims {shape} {dtype} "
+                    f"({nbytes / 2**20:,.0f} MiB) but the file holds {info.file_size / 2**20:,.1f} MiB of it: "
+                    "the file is damaged")
 
 
 def load_motion_npz(path: str | os.PathLike) -> tuple[Motion, dict[str, np.ndarray]]:
@@ -123,8 +156,11 @@ def load_motion_npz(path: str | os.PathLike) -> tuple[Motion, dict[str, np.ndarr
     """
     where = f"motion file {os.fspath(path)!r}"
     try:
+        _check_array_sizes(path, where)
         with np.load(os.fspath(path), allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
+    except MotionFormatError:
+        raise
     except MemoryError:
         raise
     except Exception as exc:  # noqa: BLE001 - a corrupt archive or .npy header raises many kinds (zip, tokenize, ...)

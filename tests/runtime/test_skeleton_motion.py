@@ -272,3 +272,31 @@ def test_a_corrupt_npy_header_is_a_motion_format_error(tmp_path):
     (tmp_path / "bad.npz").write_bytes(buf.getvalue())
     with pytest.raises(MotionFormatError, match="cannot read motion file"):
         load_motion_npz(tmp_path / "bad.npz")
+
+
+@pytest.mark.parametrize("shape, descr, message", [
+    ((2**31, 22, 4), "<f4", r"claims \(2147483648, 22, 4\) float32 \(720,896 MiB\)"),
+    ((22,), "<U-1", "damaged header"),
+])
+def test_an_array_header_that_asks_for_more_than_the_file_holds_is_refused_before_numpy_allocates(
+        tmp_path, shape, descr, message, monkeypatch):
+    """tools/fuzz_inputs.py: a damaged .npy header made numpy allocate 112 GiB (MemoryError)."""
+    import io
+    import zipfile
+
+    from numpy.lib import format as npy
+
+    save_motion_npz(tmp_path / "m.npz", random_motion(frames=3))
+    with zipfile.ZipFile(tmp_path / "m.npz") as z:
+        members = {n: z.read(n) for n in z.namelist()}
+    head = io.BytesIO()
+    npy.write_array_header_1_0(head, {"descr": descr, "fortran_order": False, "shape": shape})
+    members["rotations.npy"] = head.getvalue() + b"\x00" * 64  # the magic, the header, a little data
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for n, b in members.items():
+            z.writestr(n, b)
+    (tmp_path / "bad.npz").write_bytes(buf.getvalue())
+    monkeypatch.setattr(np.lib.format, "read_array", lambda *a, **k: pytest.fail("numpy was asked to read it"))
+    with pytest.raises(MotionFormatError, match=message):
+        load_motion_npz(tmp_path / "bad.npz")
