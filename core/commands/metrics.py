@@ -19,9 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from core.body.template import DEFAULT_SHAPE
-from core.errors import InputError, MeshError
+from core.errors import InputError
 from core.factory.metrics.approach import ACTIONS
 from core.factory.metrics.penetration import PENETRATION_METHODS
+
+
+# Longest motion scored (10 min at 30 fps): memory stays bounded whatever the length (the
+# penetration bound is made a chunk of frames at a time), but the time grows with it.
+MAX_METRICS_FRAMES = 18_000
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -45,16 +50,30 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def load_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
-    """(vertices (V, 3), faces (T, 3)) of a mesh file, every part merged."""
-    import trimesh
+    """(vertices (V, 3), faces (T, 3)) of a mesh file, every part merged: core's one loader
+    (Z up; glTF turned from Y up)."""
+    from core.geometry.mesh_file import load_mesh_file
 
-    try:
-        mesh = trimesh.load(os.fspath(path), force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many types for unreadable files
-        raise MeshError(f"cannot read mesh {os.fspath(path)!r}: {exc}") from exc
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise MeshError(f"mesh {os.fspath(path)!r} has no triangles")
-    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+    return load_mesh_file(path)
+
+
+def _load_motion(path: Path):
+    """A motion file; what its reader assumed (a file in centimetres, ...) printed as a note."""
+    import sys
+    import warnings
+
+    from core.motion.motion import load_motion_npz
+    from core.motion.units import UnitsWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UnitsWarning)
+        motion, _ = load_motion_npz(path)
+    for w in caught:
+        if issubclass(w.category, UnitsWarning):
+            print(f"note: {w.message}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return motion
 
 
 def run(
@@ -74,14 +93,20 @@ def run(
     from core.factory.metrics.anchors import load_anchors
     from core.factory.metrics.evaluate import compute_metrics, summarize
     from core.factory.metrics.object_geometry import object_geometry
-    from core.motion.motion import load_motion_npz
 
+    motions = [(path, _load_motion(path)) for path in motion_paths]  # every file checked before any work
+    for path, motion in motions:
+        if motion.num_frames > MAX_METRICS_FRAMES:
+            raise InputError(
+                f"{path} has {motion.num_frames:,} frames ({motion.duration / 60:.1f} min at {motion.fps:g} fps): the "
+                f"metrics score one interaction motion (150 frames), at most {MAX_METRICS_FRAMES:,} frames "
+                f"({MAX_METRICS_FRAMES / 30 / 60:.0f} min at 30 fps) each (the exact penetration test takes about 30 s "
+                "per 1,000 frames on 2 cores). Cut out the interaction to score and save it as its own file")
     vertices, faces = load_mesh(mesh_path)
     obj = object_geometry(vertices, faces, seed=seed)
     anchors = load_anchors(anchors_path) if anchors_path is not None else None
     results = []
-    for path in motion_paths:
-        motion, _ = load_motion_npz(path)
+    for path, motion in motions:
         m = compute_metrics(motion, action=action, anchors=anchors, obj=obj, object_to_world=object_to_world,
                             body_shape=body_shape, approach=approach, contact_tolerance=contact_tolerance,
                             penetration_method=penetration_method)

@@ -113,6 +113,39 @@ def save_motion_npz(path: str | os.PathLike, motion: Motion, **extra: np.ndarray
 
 
 MAX_FILE_FRAMES = 1_000_000  # a motion file longer than this is no animation (9 hours at 30 fps)
+# No array of a motion file is larger (a million frames of joints are 264 MB as float32).
+MAX_ARRAY_BYTES = 4 << 30
+
+
+def _check_array_sizes(path, where: str) -> None:
+    """Before numpy allocates anything: every array's header (shape x dtype) must fit in
+    the bytes its member holds and under MAX_ARRAY_BYTES (a corrupt header asked numpy for
+    112 GiB: tools/fuzz_inputs.py). Files that are no zip are left to np.load's message."""
+    from numpy.lib import format as npy
+
+    if not zipfile.is_zipfile(path):
+        return
+    with zipfile.ZipFile(path) as z:
+        for info in z.infolist():
+            if not info.filename.endswith(".npy"):
+                continue
+            with z.open(info) as f:
+                version = npy.read_magic(f)
+                shape, _, dtype = (npy.read_array_header_1_0(f) if version == (1, 0) else
+                                   npy.read_array_header_2_0(f) if version == (2, 0) else
+                                   npy._read_array_header(f, version))
+            count = 1
+            for n in shape:
+                count *= int(n)
+            nbytes = count * dtype.itemsize
+            if nbytes < 0 or count < 0 or dtype.itemsize < 0:
+                raise MotionFormatError(f"cannot read {where}: its array {info.filename[:-4]!r} has a damaged header "
+                                        f"({shape} {dtype})")
+            if nbytes > min(info.file_size, MAX_ARRAY_BYTES):
+                raise MotionFormatError(
+                    f"cannot read {where}: its array {info.filename[:-4]!r} claims {shape} {dtype} "
+                    f"({nbytes / 2**20:,.0f} MiB) but the file holds {info.file_size / 2**20:,.1f} MiB of it: "
+                    "the file is damaged")
 
 
 def load_motion_npz(path: str | os.PathLike) -> tuple[Motion, dict[str, np.ndarray]]:
@@ -121,43 +154,84 @@ def load_motion_npz(path: str | os.PathLike) -> tuple[Motion, dict[str, np.ndarr
     Files without ``offsets`` (written by other tools) get a skeleton whose offsets are
     measured from the first frame's joints; then ``joints`` must be present.
     """
+    where = f"motion file {os.fspath(path)!r}"
     try:
+        _check_array_sizes(path, where)
         with np.load(os.fspath(path), allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise MotionFormatError(f"cannot read motion file {os.fspath(path)!r}: {exc}") from exc
+    except MotionFormatError:
+        raise
+    except MemoryError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a corrupt archive or .npy header raises many kinds (zip, tokenize, ...)
+        raise MotionFormatError(f"cannot read {where}: {str(exc)[:300] or type(exc).__name__}") from exc
     for key in ("rotations", "root_translation"):
         if key not in arrays:
-            raise MotionFormatError(f"motion file {os.fspath(path)!r} has no {key!r} array")
+            raise MotionFormatError(f"{where} has no {key!r} array")
     names = arrays.get("joint_names")
-    if names is not None and tuple(str(n) for n in names) != JOINT_NAMES:
-        raise MotionFormatError(f"motion file {os.fspath(path)!r} is not on the 22-joint skeleton")
-    where = f"motion file {os.fspath(path)!r}"
-    rotations = np.asarray(arrays["rotations"])
+    if names is not None and (np.ndim(names) != 1 or tuple(str(n) for n in names) != JOINT_NAMES):
+        raise MotionFormatError(f"{where} is not on the 22-joint skeleton")
+    rotations = _numbers(arrays, "rotations", where)
     if rotations.ndim != 3 or rotations.shape[1:] != (NUM_JOINTS, 4) or rotations.shape[0] < 1:
         raise MotionFormatError(f"{where}: rotations must be (frames >= 1, {NUM_JOINTS}, 4), got {rotations.shape}")
     if len(rotations) > MAX_FILE_FRAMES:
         raise MotionFormatError(f"{where} has {len(rotations):,} frames; at most {MAX_FILE_FRAMES:,} are read")
-    norms = np.linalg.norm(np.asarray(rotations, np.float64), axis=-1)
+    norms = np.linalg.norm(rotations, axis=-1)
     if not np.isfinite(norms).all() or (norms < 1e-6).any():
         raise MotionFormatError(f"{where}: its rotations hold NaN, inf or all-zero quaternions (w, x, y, z)")
+    root_translation = _numbers(arrays, "root_translation", where)
+    if root_translation.shape != (len(rotations), 3) or not np.isfinite(root_translation).all():
+        raise MotionFormatError(f"{where}: root_translation must be ({len(rotations)}, 3) finite metres to match the "
+                                f"rotations, got shape {root_translation.shape}")
     if "offsets" in arrays:
-        offsets = np.asarray(arrays["offsets"])
-        if offsets.shape != (NUM_JOINTS, 3) or not np.isfinite(offsets.astype(np.float64)).all():
+        offsets = _numbers(arrays, "offsets", where)
+        if offsets.shape != (NUM_JOINTS, 3) or not np.isfinite(offsets).all():
             raise MotionFormatError(f"{where}: offsets must be ({NUM_JOINTS}, 3) finite metres, got shape {offsets.shape}")
         skeleton = Skeleton(offsets)
     elif "joints" in arrays:
         from core.motion.offsets import skeleton_from_posed_joints
 
-        skeleton = skeleton_from_posed_joints(arrays["joints"][0], arrays["rotations"][0])
+        joints = _numbers(arrays, "joints", where)
+        if joints.ndim != 3 or joints.shape[1:] != (NUM_JOINTS, 3) or len(joints) < 1 or not np.isfinite(joints[0]).all():
+            raise MotionFormatError(f"{where}: joints must be (frames, {NUM_JOINTS}, 3) finite metres, got {joints.shape}")
+        skeleton = skeleton_from_posed_joints(joints[0], rotations[0])
     else:
-        raise MotionFormatError(f"motion file {os.fspath(path)!r} has neither 'offsets' nor 'joints'")
+        raise MotionFormatError(f"{where} has neither 'offsets' nor 'joints'")
     try:
         fps = float(arrays.get("fps", 30.0))
     except (TypeError, ValueError) as exc:
         raise MotionFormatError(f"{where}: fps is not a number") from exc
     if not (np.isfinite(fps) and 0 < fps <= 1000):
         raise MotionFormatError(f"{where}: fps must be in (0, 1000], got {fps}")
-    motion = Motion(arrays["rotations"], arrays["root_translation"], skeleton, fps)
+    skeleton, root_translation = _in_metres(skeleton, root_translation, where)
+    motion = Motion(rotations, root_translation, skeleton, fps)
     own = {"joints", "joint_names", "parents", "fps", "rotations", "root_translation", "offsets"}
     return motion, {k: v for k, v in arrays.items() if k not in own}
+
+
+def _in_metres(skeleton: Skeleton, root_translation: np.ndarray, where: str) -> tuple[Skeleton, np.ndarray]:
+    """The file's skeleton and root in metres: a file whose skeleton is a person in
+    centimetres or millimetres (``core.motion.units``, from its largest rest span) is
+    scaled to metres, with a UnitsWarning that says so; one that is no person in any
+    unit is refused."""
+    import warnings
+
+    from core.motion.units import UnitsWarning, guess_metres_per_unit
+
+    span = float(np.ptp(skeleton.rest_positions(), axis=0).max())
+    factor, name = guess_metres_per_unit(span, where)
+    if factor == 1.0:
+        return skeleton, root_translation
+    warnings.warn(UnitsWarning(
+        f"{where}: its skeleton is {span:.4g} units tall, a person in {name}: read as {name} and scaled to metres "
+        f"(the format is metres; write it in metres to silence this)"), stacklevel=3)
+    return Skeleton(np.asarray(skeleton.offsets, dtype=np.float64) * factor), \
+        np.asarray(root_translation, dtype=np.float64) * factor
+
+
+def _numbers(arrays: dict, key: str, where: str) -> np.ndarray:
+    """``arrays[key]`` as float64, or MotionFormatError (text, complex numbers, ...)."""
+    a = np.asarray(arrays[key])  # a member that is no .npy is read as bytes
+    if a.dtype.kind not in "biuf":
+        raise MotionFormatError(f"{where}: {key} must hold numbers, got {a.dtype} values")
+    return np.asarray(a, dtype=np.float64)
