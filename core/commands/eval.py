@@ -63,6 +63,13 @@ def _configure(p: argparse.ArgumentParser) -> None:
                    help="ranking: penalty per m^2 of body-object gap in the last frame, 0 = the field's G alone "
                         "(default: the weights' defaults.json)")
     p.add_argument("--ancestral", action="store_true")
+    p.add_argument("--guidance-max-step", type=int_in(0, 1000), default=None,
+                   help="guide only at training steps k <= this (default: the weights' defaults.json)")
+    p.add_argument("--field-gradient", choices=("exact", "offset"), default=None,
+                   help="exact: a field backward per guidance iteration; offset: one field pass per step "
+                        "(default: the weights' defaults.json)")
+    p.add_argument("--reference", action="store_true",
+                   help="the paper's protocol (1000 ancestral steps, gradient through the denoiser)")
     p.add_argument("--weights", type=Path, default=None)
     p.add_argument("--data", type=Path, default=None,
                    help="a dataset split folder (e.g. DATA/val) to draw scenes from; default: library objects")
@@ -102,8 +109,11 @@ def _run(args: argparse.Namespace) -> int:
     models = load_models(args.action, str(args.weights) if args.weights else None)
     overrides = dict(steps=args.steps, guidance=args.guidance, cfg=args.cfg, guidance_iterations=args.iterations,
                      anchor_weight=args.anchor_weight, contact_weight=args.contact_weight, gradient=args.gradient,
-                     ancestral=args.ancestral or None)
+                     ancestral=args.ancestral or None, guidance_max_step=args.guidance_max_step,
+                     field_gradient=args.field_gradient)
     settings = replace(models.settings, **{k: v for k, v in overrides.items() if v is not None})
+    if args.reference:
+        settings = type(settings).reference(settings)
     if settings.anchor_weight > 0 and models.anchor_field is None:
         models = replace(models, anchor_field=load_field(folder, "field_nearest_anchor"))
     models = replace(models, settings=settings)

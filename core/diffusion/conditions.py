@@ -69,6 +69,24 @@ class Conditions:
         return (self.object_points, self.object_pose, self.offsets, self.start_pose)
 
 
+def distinct_rows(*tensors: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Rows (dim 0) that are the same in every tensor: (G,) the first row of each of the
+    G distinct ones, and (B,) which of them each row is. The candidates of one request
+    share their object (or a few fronts of it): what is computed from the conditions
+    alone (the object's encodings) is then computed once per distinct row."""
+    key = torch.cat([t.reshape(t.shape[0], -1).to(torch.float64) for t in tensors], dim=1)
+    b = key.shape[0]
+    if b <= 1 or bool((key == key[:1]).all()):
+        return torch.zeros(1, dtype=torch.long), torch.zeros(b, dtype=torch.long)
+    _, inverse = torch.unique(key, dim=0, return_inverse=True)
+    order = torch.full((int(inverse.max()) + 1,), b, dtype=torch.long)
+    order = order.scatter_reduce(0, inverse, torch.arange(b), reduce="amin")
+    # renumber the groups by first appearance (stable, independent of unique's sorting)
+    rank = torch.empty_like(order)
+    rank[torch.argsort(order)] = torch.arange(len(order))
+    return torch.sort(order).values, rank[inverse]
+
+
 def conditions_from_shard(shard, rows) -> Conditions:
     """Conditions of rows of an InteractionShard (``core.factory.data.shard``)."""
     import numpy as np

@@ -29,8 +29,8 @@ from dataclasses import dataclass
 import torch
 
 from core.diffusion.cfg import ClassifierFreeGuidance
-from core.diffusion.conditions import Conditions
-from core.diffusion.denoiser import Denoiser
+from core.diffusion.conditions import Conditions, distinct_rows
+from core.diffusion.denoiser import Denoiser, EncodedConditions
 from core.diffusion.schedule import SamplingPlan
 from core.errors import CancelledError, NiftyError
 
@@ -89,7 +89,7 @@ def sample_guided_steps(
     model.eval()
     try:
         with torch.no_grad():
-            prepared_cfg = cfg.prepare(model.encode_conditions(cond), num_samples)
+            prepared_cfg = cfg.prepare(encode_once(model, cond), num_samples)
         prepared = guidance.prepare(cond) if guidance is not None else None
         policy = guidance.policy if guidance is not None else None
         start = model.normalize(cond.start_pose)[:, None]
@@ -109,6 +109,13 @@ def sample_guided_steps(
         def objective(x0: torch.Tensor) -> torch.Tensor:
             return guidance.objective(with_start(x0), cond, prepared)
 
+        def local_model(x0: torch.Tensor):
+            # the guidance's cheaper model of G near x0 (used where its policy asks)
+            model_at = guidance.local_objective(with_start(x0), cond, prepared)
+            return lambda x: model_at(with_start(x))
+
+        has_local = guidance is not None and hasattr(guidance, "local_objective")
+
         shape = (num_samples, config.frames, config.state_size)
         x = torch.randn(shape, generator=generator)
         pairs = plan.pairs()
@@ -125,7 +132,7 @@ def sample_guided_steps(
                 with torch.no_grad():
                     x0 = predict(x, t)
                 if active:
-                    x0 = policy.descend(x0, objective)
+                    x0 = policy.descend(x0, objective, local_model if has_local else None)
             x0 = torch.cat([start.to(x0.dtype), x0[:, 1:]], dim=1)  # guidance may not move the known first pose
             _check_finite(x0, "the clean-motion estimate", t)
             noise = torch.randn(shape, generator=generator) if plan.eta > 0 and s >= 0 else None
@@ -145,6 +152,16 @@ def sample_guided_steps(
         return SampleResult(states, scores, int(torch.argmin(scores)), energies)
     finally:
         model.train(was_training)
+
+
+def encode_once(model: Denoiser, cond: Conditions) -> EncodedConditions:
+    """The denoiser's condition tokens, computed once per distinct row of ``cond`` (the
+    candidates share their object: its PointNet pass is most of the encoding)."""
+    first, which = distinct_rows(*cond.tensors())
+    if len(first) == cond.batch_size:
+        return model.encode_conditions(cond)
+    encoded = model.encode_conditions(cond.index(first))
+    return EncodedConditions(encoded.object[which], encoded.character[which])
 
 
 def sample_guided(

@@ -1,6 +1,8 @@
 """THE generation path: request -> conditions -> the one sampler (classifier-free
 guidance, guidance) -> ranking -> recovery, world frame -> finishing (``finish.py``: the
-soles on the floor, planted feet held; a sit settled on its seat where the settings ask). The Blender add-on, the batch
+soles on the floor, planted feet held; a sit settled on its seat where the settings ask),
+each candidate when it is first read (``FinishedOnAccess``: the best one is what callers key
+or score; the rest cost nothing until asked for). The Blender add-on, the batch
 runner, the preview, ``python -m core sample``, the demo and the evaluation all call it.
 
     request = GenerationRequest(action="sit", vertices=V, faces=T, start_xy=(2.0, -1.0), facing_deg=90.0)
@@ -15,7 +17,7 @@ or, for a modal operator that runs a few sampler steps per timer tick::
 
 from __future__ import annotations
 
-from collections.abc import Callable, Generator
+from collections.abc import Callable, Generator, Sequence
 
 import numpy as np
 import torch
@@ -29,7 +31,38 @@ from core.generate.models import InteractionModels, load_models
 from core.generate.request import GenerationRequest, GenerationResult
 from core.generate.scene import prepare_scene
 from core.generate.settings import GenerationSettings
+from core.motion.motion import Motion
 from core.motion.recovery import motions_from_states
+
+
+class FinishedOnAccess(Sequence):
+    """The candidates, each finished (``finish.py``, ~17 ms a motion) the first time it
+    is read and kept: the caller that keys or scores the best one pays for that one (the
+    add-on, batch, the evaluation), one that reads them all (``sample``'s
+    candidate_joints) for all. ``raw(i)``: candidate i as the sampler left it."""
+
+    def __init__(self, motions: tuple[Motion, ...], finish: Callable[[Motion], Motion]):
+        self._raw = tuple(motions)
+        self._finish = finish
+        self._done: dict[int, Motion] = {}
+
+    def __len__(self) -> int:
+        return len(self._raw)
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return tuple(self[i] for i in range(*index.indices(len(self))))
+        i = range(len(self._raw))[index]
+        if i not in self._done:
+            self._done[i] = self._finish(self._raw[i])
+        return self._done[i]
+
+    def raw(self, index: int) -> Motion:
+        return self._raw[index]
+
+    @property
+    def finished_count(self) -> int:
+        return len(self._done)
 
 
 def sampling_plan(settings: GenerationSettings, models: InteractionModels) -> SamplingPlan:
@@ -57,8 +90,10 @@ def generate_interaction_steps(
     )
     motions = tuple(scene.world_from_person.apply_motion(m) for m in motions_from_states(result.states, scene.skeleton))
     if request.finish_feet:
-        motions = tuple(finish_motion(m, request.action, request.vertices, request.faces, settings.settle_seat).motion
-                        for m in motions)
+        def finish(m: Motion) -> Motion:
+            return finish_motion(m, request.action, request.vertices, request.faces, settings.settle_seat).motion
+
+        motions = FinishedOnAccess(motions, finish)
     return GenerationResult(motions, result.scores.numpy().astype(np.float64), result.best, scene.fronts,
                             result.energies.numpy().astype(np.float64), scene.world_from_objects)
 

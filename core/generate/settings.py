@@ -28,9 +28,21 @@ class GenerationSettings:
     gradient: str = "x0"            # "x0" (cheap) or "input" (the paper: through the denoiser)
     ancestral: bool = False         # the paper's 1000-step ancestral sampling
     settle_seat: bool = False       # finishing: lift a sit out of its seat (core.generate.seat; off: see finish.py)
+    guidance_max_step: int = 1000   # guide only at training steps k <= this (the late, fine steps; 1000: every step)
+    field_gradient: str = "exact"   # "exact": a field backward per guidance iteration; "offset": one field pass
+                                    # per sampler step, its offset held as the target (core.guidance.config)
 
     def guidance_config(self) -> GuidanceConfig:
-        return GuidanceConfig(alpha=self.guidance, gradient=self.gradient, iterations=self.guidance_iterations)
+        return GuidanceConfig(alpha=self.guidance, gradient=self.gradient, iterations=self.guidance_iterations,
+                              max_step=self.guidance_max_step, field_gradient=self.field_gradient)
+
+    @classmethod
+    def reference(cls, base: "GenerationSettings | None" = None) -> "GenerationSettings":
+        """The paper's protocol on ``base`` (default: the dataclass defaults): 1000
+        ancestral steps, the gradient through the denoiser at every step, the exact field
+        gradient. The comparison every faster setting is measured against."""
+        return replace(base or cls(), ancestral=True, gradient="input", guidance_max_step=1000,
+                       field_gradient="exact")
 
     def contact(self) -> ContactConfig:
         return ContactConfig(self.contact_weight, self.contact_tolerance)

@@ -17,7 +17,7 @@ from typing import Protocol
 
 import torch
 
-from core.diffusion.conditions import Conditions
+from core.diffusion.conditions import Conditions, distinct_rows
 from core.field.pose import simplified_last_pose, to_object_frame
 from core.guidance.config import GRADIENT_MODES, STEP_RULES, GuidanceConfig
 from core.guidance.contact import ContactConfig, ContactRanked
@@ -38,6 +38,10 @@ class Guidance(Protocol):
         """(B, F, 336) final pose states -> the energy G and the score that ranks the
         candidates (G plus any ranking penalty; no gradient)."""
 
+    def local_objective(self, states: torch.Tensor, conditions: Conditions, prepared: object):
+        """A cheaper objective that models G near ``states`` (one field pass now, none
+        when it is called): (B, F, 336) -> (B,), differentiable; equal to G at ``states``."""
+
 
 class FieldGuidance:
     """G = ||F(last pose)||^2 for an interaction field F (``core.field.model``)."""
@@ -52,14 +56,38 @@ class FieldGuidance:
         return GuidanceStepPolicy(self.config)
 
     def prepare(self, conditions: Conditions) -> torch.Tensor:
+        """The object's token, computed once per distinct object of the batch."""
+        first, which = distinct_rows(conditions.object_points)
         with torch.no_grad():
-            return self.field.encode_object(conditions.object_points)
+            return self.field.encode_object(conditions.object_points[first])[which]
 
-    def objective(self, states: torch.Tensor, conditions: Conditions, prepared: torch.Tensor) -> torch.Tensor:
+    def pose(self, states: torch.Tensor, conditions: Conditions) -> torch.Tensor:
+        """(B, F, 336) -> (B, 23 + markers, 3) the field's input: the simplified last pose
+        in the object's frame."""
         markers = getattr(getattr(self.field, "config", None), "markers", 0)
         pose = simplified_last_pose(states, conditions.offsets.to(states.dtype), self.fps, markers)
-        pose = to_object_frame(pose, conditions.object_pose.to(states.dtype))
-        return self.field.energy(pose, conditions.object_points, object_token=prepared)
+        return to_object_frame(pose, conditions.object_pose.to(states.dtype))
+
+    def objective(self, states: torch.Tensor, conditions: Conditions, prepared: torch.Tensor) -> torch.Tensor:
+        return self.field.energy(self.pose(states, conditions), conditions.object_points, object_token=prepared)
+
+    def local_objective(self, states: torch.Tensor, conditions: Conditions, prepared: torch.Tensor):
+        """G's first-order model near ``states``: the offset the field predicts there,
+        dX = F(P0), held as the target, G'(x) = ||P(x) - (P0 + dX)||^2 (= G at P0). The
+        offset field is trained so that P + F(P) is a valid pose: near P0 dF/dP ~ -I, and
+        grad G = 2 (dF/dP)^T F ~ -2 F(P0) = grad G' there. Descending G' costs the pose's
+        forward kinematics only, no field backward. A single-distance field has no
+        offset: its exact G is returned."""
+        if getattr(getattr(self.field, "config", None), "kind", "offset") != "offset":
+            return lambda s: self.objective(s, conditions, prepared)
+        with torch.no_grad():
+            pose0 = self.pose(states, conditions)
+            target = pose0 + self.field.predict(pose0, conditions.object_points, object_token=prepared)
+
+        def surrogate(s: torch.Tensor) -> torch.Tensor:
+            return (self.pose(s, conditions) - target.to(s.dtype)).pow(2).flatten(1).sum(-1)
+
+        return surrogate
 
     def score(self, states: torch.Tensor, conditions: Conditions, prepared: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():
@@ -93,6 +121,11 @@ class SumGuidance:
     def objective(self, states: torch.Tensor, conditions: Conditions, prepared: tuple) -> torch.Tensor:
         return sum(w * p.objective(states, conditions, prep)
                    for w, p, prep in zip(self.weights, self.parts, prepared))
+
+    def local_objective(self, states: torch.Tensor, conditions: Conditions, prepared: tuple):
+        parts = [(w, p.local_objective(states, conditions, prep))
+                 for w, p, prep in zip(self.weights, self.parts, prepared)]
+        return lambda s: sum(w * f(s) for w, f in parts)
 
     def score(self, states: torch.Tensor, conditions: Conditions, prepared: tuple) -> torch.Tensor:
         return sum(w * p.score(states, conditions, prep)

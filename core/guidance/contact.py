@@ -105,6 +105,9 @@ class ContactRanked:
     def objective(self, states: torch.Tensor, conditions: Conditions, prepared) -> torch.Tensor:
         return self.guidance.objective(states, conditions, prepared)
 
+    def local_objective(self, states: torch.Tensor, conditions: Conditions, prepared):
+        return self.guidance.local_objective(states, conditions, prepared)
+
     def rank(self, states: torch.Tensor, conditions: Conditions, prepared) -> CandidateScores:
         field = self.guidance.score(states, conditions, prepared)
         if self.contact.weight == 0:

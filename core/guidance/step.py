@@ -8,6 +8,10 @@ guidance's ``policy`` and knows nothing of the rules:
 * the step size: "polyak" scales the gradient by G / |grad G|^2 (Polyak's step for a
   target energy of 0: alpha = 2 is the full step to G = 0 along the gradient of a
   quadratic, whatever the motion's scale); "fixed" is the plain alpha * grad G;
+* the field's gradient ("x0" mode, ``field_gradient``): exact (a field backward per
+  iteration) or the field's offset held as the target for the step's iterations (one
+  field forward per sampler step; the iterations back-propagate through the pose's
+  forward kinematics only);
 * backtracking ("x0" mode): per candidate, a step that does not lower G is refused
   and that candidate's step size halved (G is a steep quadratic in the root-velocity
   channels: a fixed step overshoots and can diverge).
@@ -29,10 +33,15 @@ def step_scale(g: torch.Tensor, grad: torch.Tensor, config: GuidanceConfig) -> t
     return g / grad.flatten(1).pow(2).sum(dim=1).clamp_min(1e-12)
 
 
-def descend_x0(x0: torch.Tensor, objective: Callable[[torch.Tensor], torch.Tensor], config: GuidanceConfig) -> torch.Tensor:
+def descend_x0(x0: torch.Tensor, objective: Callable[[torch.Tensor], torch.Tensor], config: GuidanceConfig,
+               local_model: Callable[[torch.Tensor], Callable[[torch.Tensor], torch.Tensor]] | None = None,
+               ) -> torch.Tensor:
     """``config.iterations`` gradient steps of size alpha on G at the clean estimate.
 
-    x0: (N, F, D) normalised; objective: (N, F, D) -> (N,). With ``config.backtrack``
+    x0: (N, F, D) normalised; objective: (N, F, D) -> (N,). ``local_model(x0)``: a
+    cheaper objective that models G near x0 (the guidance's ``local_objective``); with
+    ``config.field_gradient == "offset"`` the iterations descend it instead of G (one
+    field pass per call instead of one per iteration). With ``config.backtrack``
     each candidate keeps a step only if it lowers its G, else it stays and its step size
     halves (monotone: G never goes up).
     """
@@ -46,6 +55,8 @@ def descend_x0(x0: torch.Tensor, objective: Callable[[torch.Tensor], torch.Tenso
             (grad,) = torch.autograd.grad(g.sum(), x_in)
         return g.detach(), grad
 
+    if config.field_gradient == "offset" and local_model is not None:
+        objective = local_model(x0)
     alpha = torch.full((x0.shape[0],), float(config.alpha), dtype=x0.dtype)
     g0, grad = value_and_grad(x0, True)
     for i in range(config.iterations):
@@ -83,9 +94,12 @@ class GuidanceStepPolicy:
         """True: the gradient is taken through the denoiser w.r.t. x_t (the paper)."""
         return self.config.gradient == "input"
 
-    def descend(self, x0: torch.Tensor, objective: Callable[[torch.Tensor], torch.Tensor]) -> torch.Tensor:
-        """The "x0" mode: gradient steps on the clean estimate (no denoiser pass)."""
-        return descend_x0(x0, objective, self.config)
+    def descend(self, x0: torch.Tensor, objective: Callable[[torch.Tensor], torch.Tensor],
+                local_model: Callable[[torch.Tensor], Callable[[torch.Tensor], torch.Tensor]] | None = None,
+                ) -> torch.Tensor:
+        """The "x0" mode: gradient steps on the clean estimate (no denoiser pass); on
+        ``local_model(x0)`` where ``config.field_gradient`` is "offset"."""
+        return descend_x0(x0, objective, self.config, local_model)
 
     def step_from_gradient(self, x0_hat: torch.Tensor, g: torch.Tensor, grad: torch.Tensor) -> torch.Tensor:
         """The "input" mode: one step of x0_hat along the gradient taken w.r.t. x_t."""
