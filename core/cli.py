@@ -2,6 +2,12 @@
 
 Each command module registers its own parser (``add_parser``) and turns the parsed
 arguments into typed calls; nothing below the command layer sees an argparse namespace.
+
+The front door is fast (issue 18): only the command asked for is imported (``python -m
+core sample ...`` never imports the training or evaluation code), every command module
+imports torch and the models inside its handler, and torch's threads follow
+``core.threads`` (OpenMP told not to spin before torch loads, then the thread policy).
+``--help`` without a command imports them all, to list them.
 """
 
 from __future__ import annotations
@@ -16,12 +22,28 @@ from core.errors import NiftyError
 COMMAND_MODULES = ("mocap", "prior", "data", "data_report", "train", "sample", "eval", "metrics", "demo")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def command_module(argv: list[str]) -> str | None:
+    """The module of the command ``argv`` starts with (the top-level parser has no
+    options but --help, so a command is the first word), or None (none, or unknown:
+    then every module is registered and argparse says what is known)."""
+    if not argv or argv[0].startswith("-"):
+        return None
+    for name in (argv[0].replace("-", "_"), argv[0].split("-")[0]):
+        if name in COMMAND_MODULES:
+            return name
+    return None
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``argv`` naming a command, only that command's module is
+    imported and registered."""
     import importlib
+    import importlib.util
 
     parser = argparse.ArgumentParser(prog="python -m core", description="NIFTY for Blender: the core pipeline.")
     sub = parser.add_subparsers(dest="command", metavar="command")
-    for name in COMMAND_MODULES:
+    only = command_module(argv) if argv is not None else None
+    for name in COMMAND_MODULES if only is None else (only,):
         module_name = "core.commands.metrics" if name == "metrics" else f"core.commands.{name}"
         if importlib.util.find_spec(module_name) is None:
             continue  # a stage that has not landed in this build
@@ -31,7 +53,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    from core import threads
+
+    threads.prefer_passive_waiting()  # before anything imports torch
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if not getattr(args, "handler", None):
         parser.print_help()

@@ -29,6 +29,7 @@ CORE_MODULES: dict[str, str] = {
     "body": "body",                      # the default character's skinned body
     "library": "objects.library",        # the library chairs, boxes, ...
     "motion_bvh": "io.motion_bvh",       # the one BVH writer (also the CLI's)
+    "threads": "threads",                # torch's thread policy (the Threads preference's 0)
 }
 
 

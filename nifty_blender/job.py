@@ -119,11 +119,15 @@ def new_job(context, action: str, *, target=None, armature=None, settings=None, 
 
 
 def configure_torch(device: str, threads: int) -> str:
-    """Apply the preferences to torch; returns the device actually used (and why not)."""
+    """Apply the preferences to torch; returns the device actually used (and why not).
+    Threads: the preference when > 0, else core's thread policy (``core.threads``:
+    physical cores less one for Blender, at most 4; OpenMP not spinning where torch is
+    not loaded yet)."""
+    policy = core("threads")
+    policy.prefer_passive_waiting()
     import torch
 
-    if threads > 0:
-        torch.set_num_threads(int(threads))
+    policy.apply_policy(int(threads) if threads and threads > 0 else None)
     if device == "CUDA" and torch.cuda.is_available():
         return "cuda"
     if device == "MPS" and getattr(torch.backends, "mps", None) is not None and torch.backends.mps.is_available():

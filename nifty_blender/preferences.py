@@ -43,7 +43,8 @@ class NIFTY_AP_preferences(bpy.types.AddonPreferences):
     device: EnumProperty(name="Device", items=DEVICE_ITEMS, default="CPU",
                          description="Where the motion model runs")
     threads: IntProperty(name="Threads", default=0, min=0, max=256,
-                         description="CPU threads for the model (0: torch's default, all cores)")
+                         description="CPU threads for the model (0: automatic: one per physical core, less one "
+                                     "for Blender, at most 4; more threads than free cores slow it down)")
     weights_dir: StringProperty(name="Weights", subtype="DIR_PATH", default="",
                                 description="Folder with the model weights (one sub-folder per action); "
                                             "empty: the weights shipped with the extension")

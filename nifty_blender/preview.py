@@ -16,6 +16,11 @@ and seed, through the same job runner as Generate (:func:`nifty_blender.job.new_
 :meth:`~nifty_blender.job.GenerationJob.step_for`: a few sampler steps per tick). It only
 refreshes the preview: nothing is keyed. :func:`tick` is that timer's body with an
 explicit clock, so tests drive it directly.
+
+Progressive (issue 18): a regeneration first runs a coarse pass
+(``runtime.PREVIEW_COARSE_STEPS`` sampler steps, the rest of the settings the panel's)
+and shows it, then the panel's own steps refine it; a further change drops whichever
+pass is running and restarts the pause (cancel and restart).
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from . import runtime
 from .core_access import input_error, is_user_error
 from .joints import PARENTS
 from .preview_lines import DrawItem, PreviewData, candidate_joints, draw_items
-from .runtime import REGEN_DELAY_S
+from .runtime import PREVIEW_COARSE_STEPS, REGEN_DELAY_S
 
 # (The job runner, nifty_blender.job, is imported on first use: registering stays light.)
 
@@ -222,6 +227,7 @@ def _drop_running() -> None:
     job = state.regenerating if state is not None else None
     if state is not None:
         state.regenerating = None
+        state.refine_next = False
     if job is not None:
         job.cancel()
 
@@ -256,12 +262,15 @@ def tick(context, now: float | None = None, budget_s: float | None = None) -> fl
             if remaining is None:
                 return None
             state.debounce.cancel()
-            state.regenerating = _regeneration_job(context)
+            job = _regeneration_job(context)
+            coarse = _coarse(job)
+            state.regenerating, state.refine_next = (coarse, True) if coarse is not None else (job, False)
             state.preview_message = "Regenerating preview..."
         job = state.regenerating
         more = job.step_for(budget_s)
     except Exception as exc:  # noqa: BLE001 - user errors end up in the panel
         state.regenerating = None
+        state.refine_next = False
         if not is_user_error(exc):
             raise
         state.preview_message = f"Preview not regenerated: {exc}"
@@ -271,6 +280,11 @@ def tick(context, now: float | None = None, budget_s: float | None = None) -> fl
         return TICK_INTERVAL_S
     state.regenerating = None
     show_job(context, job)
+    if state.refine_next:  # the coarse pass is shown: now the panel's steps
+        state.refine_next = False
+        state.regenerating = _full_job(job)
+        state.preview_message = "Refining preview..."
+        return TICK_INTERVAL_S
     return None
 
 
@@ -284,6 +298,22 @@ def regenerate_now(context) -> PreviewData | None:
     if bpy.app.timers.is_registered(_timer):
         bpy.app.timers.unregister(_timer)
     return get()
+
+
+def _coarse(job):
+    """The coarse first pass of ``job`` (its inputs with PREVIEW_COARSE_STEPS steps), or
+    None where the panel asks for no more steps than that. The full job is kept on it."""
+    if job.inputs.steps <= PREVIEW_COARSE_STEPS:
+        return None
+    from dataclasses import replace
+
+    coarse = type(job)(replace(job.inputs, steps=PREVIEW_COARSE_STEPS), job._generator)
+    coarse.full = job
+    return coarse
+
+
+def _full_job(coarse):
+    return coarse.full
 
 
 def _regeneration_job(context):

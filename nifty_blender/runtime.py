@@ -13,7 +13,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-REGEN_DELAY_S = 0.8       # pause after the last change before the preview regenerates
+REGEN_DELAY_S = 0.3       # pause after the last change before the preview regenerates (issue 18: was 0.8)
+PREVIEW_COARSE_STEPS = 2  # the preview's first, coarse pass (then the panel's steps refine it)
 
 
 class Debouncer:
@@ -45,6 +46,7 @@ class RuntimeState:
     preview_items: list | None = None  # cached preview draw items of ``preview``
     debounce: Debouncer = field(default_factory=lambda: Debouncer(REGEN_DELAY_S))
     regenerating: object = None      # the regeneration job being stepped by the timer
+    refine_next: bool = False        # the running regeneration is the coarse pass: the full one follows
     draw_handle: object = None       # the SpaceView3D draw handler
     generator: object = None         # the generator of new jobs (None: the product's)
 

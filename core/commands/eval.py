@@ -30,8 +30,6 @@ import json
 import sys
 from pathlib import Path
 
-import torch
-
 COLUMNS = ("foot_skate", "pct_d2o_within_2cm", "d2o_p95_m", "pct_penetration_within_2cm", "num_reaching", "pct_tipped",
            "pct_front_right", "G", "seconds_per_scene")
 ABLATIONS = (("field_distance", "ablation: single-distance field"),
@@ -103,8 +101,9 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.scenes < 1 or args.samples < 1:
         raise InputError("--scenes and --samples must be at least 1")
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    from core import threads
+
+    threads.apply_policy(args.threads or None)
     folder = weights_folder(args.action, str(args.weights) if args.weights else None)
     models = load_models(args.action, str(args.weights) if args.weights else None)
     overrides = dict(steps=args.steps, guidance=args.guidance, cfg=args.cfg, guidance_iterations=args.iterations,

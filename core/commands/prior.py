@@ -14,8 +14,6 @@ import os
 from dataclasses import replace
 from pathlib import Path
 
-import torch
-
 
 def _default_mocap() -> str | None:
     from core.factory.mocap.cached_set import default_mocap_dir
@@ -71,6 +69,8 @@ def _run_train(a: argparse.Namespace) -> int:
                      checkpoint_every=a.checkpoint_every, seed=a.seed, threads=a.threads, device=a.device)
     model_config = replace(HumorConfig(), hidden=a.hidden, latent=a.latent)
     if a.threads:
+        import torch
+
         torch.set_num_threads(a.threads)
     clips = ReversedClips.from_mocap(load_mocap_dataset(mocap), config.categories, mirror=config.mirror,
                                      max_clips=config.max_clips)
@@ -84,6 +84,8 @@ def _run_eval(args: argparse.Namespace) -> int:
     from core.factory.mocap.cached_set import load_mocap_dataset
     from core.factory.prior.humor.anchor_rollouts import evaluate_rollouts
     from core.factory.prior.humor.weights import load_humor
+
+    import torch
 
     torch.set_num_threads(args.threads)
     dataset = load_mocap_dataset(args.mocap)

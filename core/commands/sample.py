@@ -91,10 +91,13 @@ def load_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from core import threads
+
+    check_outputs(args)
+    threads.apply_policy()  # imports torch: after the cheap checks
     from core.generate import GenerationRequest, generate_interaction
     from core.motion.motion import save_motion_npz
 
-    check_outputs(args)
     vertices, faces = load_mesh(args.mesh)
     request = GenerationRequest(
         action=args.action, vertices=vertices, faces=faces,

@@ -33,7 +33,7 @@ import torch
 
 from core.body.skinning import skin
 from core.body.template import DEFAULT_SHAPE, load_body_shape
-from core.diffusion.conditions import Conditions
+from core.diffusion.conditions import Conditions, distinct_rows
 from core.field.pose import to_object_frame
 from core.guidance.scores import CandidateScores
 from core.motion.recovery import last_pose_from_states
@@ -63,18 +63,36 @@ def last_frame_gaps(states: torch.Tensor, conditions: Conditions, fps: float = 3
 
     The motion is recovered as the sampler's output is (``motion_from_pose_state`` with
     the skeleton: the root rotation reconciled), the body is the default template fitted
-    to each candidate's skeleton (``conditions.offsets``)."""
+    to each candidate's skeleton (``conditions.offsets``). Candidates that share a
+    skeleton are skinned in one batch, and share one point tree per distinct object;
+    each gap is exact (``nearest_gap``)."""
     with torch.no_grad():
         offsets = conditions.offsets.double()
         rot, root = last_pose_from_states(states, offsets, fps)
         gaps = np.empty(states.shape[0])
-        for i in range(states.shape[0]):
-            body = load_body_shape(DEFAULT_SHAPE, Skeleton(offsets[i].numpy().copy()))
-            vertices, _ = skin(*body.tensors, rot[i], root[i])
-            in_object = to_object_frame(vertices[None], conditions.object_pose[i:i + 1].double())[0]
-            tree = scipy.spatial.cKDTree(conditions.object_points[i].double().numpy())
-            gaps[i] = tree.query(in_object.numpy(), k=1)[0].min()
+        trees: dict[int, scipy.spatial.cKDTree] = {}
+        first_points, which_points = distinct_rows(conditions.object_points)
+        first_body, which_body = distinct_rows(conditions.offsets)
+        for g, i0 in enumerate(first_body.tolist()):
+            members = torch.nonzero(which_body == g)[:, 0]
+            body = load_body_shape(DEFAULT_SHAPE, Skeleton(offsets[i0].numpy().copy()))
+            vertices, _ = skin(*body.tensors, rot[members], root[members])
+            in_object = to_object_frame(vertices, conditions.object_pose[members].double())
+            for row, i in enumerate(members.tolist()):
+                key = int(which_points[i])
+                if key not in trees:
+                    trees[key] = scipy.spatial.cKDTree(conditions.object_points[int(first_points[key])].double().numpy())
+                gaps[i] = nearest_gap(trees[key], in_object[row].numpy())
     return gaps
+
+
+def nearest_gap(tree: scipy.spatial.cKDTree, points: np.ndarray, stride: int = 16) -> float:
+    """min over ``points`` of the distance to the tree's nearest point, exactly: every
+    ``stride``-th point first gives an upper bound, then the full query only searches
+    within it (the tree prunes every branch farther away; the minimum is unchanged)."""
+    bound = float(tree.query(points[::stride], k=1)[0].min())
+    near = tree.query(points, k=1, distance_upper_bound=np.nextafter(bound, np.inf))[0]
+    return float(min(near.min(), bound))
 
 
 def contact_penalty(gaps: np.ndarray, config: ContactConfig) -> np.ndarray:
