@@ -109,23 +109,31 @@ def preview_refresh(bpy) -> dict:
     s = context.scene.nifty
     before = preview.get()
     assert before is not None and s.auto_preview
-    s.guidance = 1.5  # the update callback schedules the regeneration (0.8 s pause)
+    s.guidance = 1.5  # the update callback schedules the regeneration (after runtime.REGEN_DELAY_S)
     debounce = runtime.state().debounce
     assert debounce.due is not None, "moving the slider did not schedule a regeneration"
     due = debounce.due
     ticks, t0 = 0, time.perf_counter()
+    first = None  # the first refreshed preview (the coarse pass, issue 18): seconds and ticks
     wait = preview.tick(context, now=due)  # the first tick after the pause: starts the job
     ticks += 1
     while wait is not None:
+        if first is None and preview.get() is not before:
+            first = (time.perf_counter() - t0, ticks)
         wait = preview.tick(context)
         ticks += 1
     compute = time.perf_counter() - t0
+    if first is None:
+        first = (compute, ticks)
     if bpy.app.timers.is_registered(preview._timer):
         bpy.app.timers.unregister(preview._timer)
     after = preview.get()
     assert after is not None and after is not before and after.job is not before.job, preview.message()
     return {"compute_s": round(compute, 3), "ticks": ticks,
             "wall_in_blender_s": round(compute + (ticks - 1) * job.TICK_INTERVAL_S, 3),
+            "first_refresh_s": round(first[0], 3),
+            "first_refresh_in_blender_s": round(first[0] + (first[1] - 1) * job.TICK_INTERVAL_S, 3),
+            "coarse_steps": getattr(runtime, "PREVIEW_COARSE_STEPS", None), "steps": s.steps,
             "plus_debounce_pause_s": runtime.REGEN_DELAY_S, "candidates": after.num_candidates}
 
 
@@ -133,6 +141,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--per-side", type=int, default=578, help="quads per box side and row (578: 2.0 M faces)")
     p.add_argument("--json", action="store_true", help="also print all figures as one JSON line")
+    p.add_argument("--skip-big", action="store_true", help="leave out the 2-million-face target (4.)")
+    p.add_argument("--previews", type=int, default=1, help="preview refreshes to time (the median is printed)")
     args = p.parse_args(argv)
     figures = {"omp_num_threads": os.environ.get("OMP_NUM_THREADS"), "cpu_count": os.cpu_count()}
 
@@ -171,13 +181,27 @@ def main(argv=None) -> int:
         job.gather_inputs(bpy.context, s, "sit")
     figures["gather_inputs_chair"] = st.figure()
 
-    figures["preview_refresh"] = r = preview_refresh(bpy)
-    print(f"preview refresh after a slider move: {r['compute_s']:.2f} s of sampling in {r['ticks']} timer ticks, "
-          f"{r['wall_in_blender_s']:.2f} s with the timer's gaps (after the {r['plus_debounce_pause_s']} s pause)", flush=True)
+    refreshes = []
+    for k in range(args.previews):
+        s.guidance = 1.0 + 0.1 * (k % 2)  # a different value each time: a real change
+        from nifty_blender import preview as _preview
+
+        _preview.cancel_regenerate()
+        refreshes.append(preview_refresh(bpy))
+    figures["preview_refreshes"] = refreshes
+    figures["preview_refresh"] = r = sorted(refreshes, key=lambda x: x["compute_s"])[len(refreshes) // 2]
+    print(f"preview refresh after a slider move (after the {r['plus_debounce_pause_s']} s pause): the coarse "
+          f"{r['coarse_steps']}-step ghosts in {r['first_refresh_s']:.2f} s ({r['first_refresh_in_blender_s']:.2f} s with "
+          f"the timer's gaps), the {r['steps']}-step ones in {r['compute_s']:.2f} s of sampling in {r['ticks']} timer "
+          f"ticks ({r['wall_in_blender_s']:.2f} s with the gaps)", flush=True)
     s.guidance = 1.0
     from nifty_blender import preview
 
     preview.cancel_regenerate()
+    if args.skip_big:
+        if args.json:
+            print(json.dumps(figures))
+        return 0
 
     with Step() as st:
         big = add_big_box(bpy, "Big Box", args.per_side, location=(0.0, 1.6, 0.0), rotation_z=np.pi)

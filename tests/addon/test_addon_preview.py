@@ -349,3 +349,36 @@ def test_generate_sit_with_and_without_clean_up_feet_keeps_the_body_and_moves_th
             np.testing.assert_allclose(start_clean[bone], start_plain[bone], atol=1e-5, err_msg=bone)
     assert slide_clean <= slide_plain, (slide_clean, slide_plain)
     print(f"keyed toe slide: {slide_plain:.3f} -> {slide_clean:.3f} cm/frame")
+
+
+@needs_mocap
+def test_a_change_shows_a_coarse_preview_first_then_the_full_one():
+    from nifty_blender import preview, runtime
+
+    fresh_scene()
+    _, _, s = _setup(candidates=2)
+    s.steps = 6
+    bpy.ops.nifty.preview_sit()
+    old = preview.get()
+    s.seed = 3
+    now = runtime.state().debounce.due + 0.01
+    shown = []
+    while preview.tick(bpy.context, now=now, budget_s=10.0) is not None:
+        if preview.get() is not old and (not shown or preview.get() is not shown[-1]):
+            shown.append(preview.get())
+    if preview.get() is not (shown[-1] if shown else old):
+        shown.append(preview.get())
+    assert [d.job.inputs.steps for d in shown] == [runtime.PREVIEW_COARSE_STEPS, 6]
+    assert all(d.seed == 3 for d in shown) and not preview.is_scheduled()
+    # a change while the coarse pass runs drops it and restarts the pause
+    s.seed = 5
+    due = runtime.state().debounce.due
+    preview.tick(bpy.context, now=due + 0.01, budget_s=0.0)
+    assert runtime.state().regenerating is not None and runtime.state().refine_next
+    s.seed = 6
+    assert runtime.state().regenerating is None and not runtime.state().refine_next
+    assert preview.regenerate_now(bpy.context).seed == 6
+    # no coarse pass where the panel asks for no more steps than it has
+    s.steps = runtime.PREVIEW_COARSE_STEPS
+    data = preview.regenerate_now(bpy.context)
+    assert data.job.inputs.steps == runtime.PREVIEW_COARSE_STEPS
