@@ -8,8 +8,10 @@ The mesh file's coordinates are the world (metres, Z up). The .npz is the shared
 format (``core.motion.save_motion_npz``) of the best candidate, plus ``scores`` (N,)
 every candidate's final ranking score (the guidance's: G plus the contact penalty
 where the weights ask for it), ``best`` the kept one's index, ``candidate_joints``
-(N, F, 22, 3) all candidates' world joint positions and ``fronts`` (N,) the object
-front each candidate assumed.
+(N, F, 22, 3) all candidates' world joint positions (the kept one's finished, as the
+motion; the others as sampled, their feet not finished -- ~17 ms a candidate, issue 18;
+``--finish-all`` finishes them too) and ``fronts`` (N,) the object front each candidate
+assumed.
 """
 
 from __future__ import annotations
@@ -51,6 +53,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weights", type=Path, default=None, help="weights folder (default: core/weights/<action>)")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--bvh", type=Path, default=None)
+    p.add_argument("--finish-all", action="store_true",
+                   help="finish every candidate in candidate_joints (default: the kept one; the others as sampled)")
     p.set_defaults(usage_error=p.error)
 
 
@@ -90,6 +94,15 @@ def load_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(mesh.vertices, dtype=np.float64), faces
 
 
+def candidate_joints(result, finish_all: bool = False) -> np.ndarray:
+    """(N, F, 22, 3) float32: the kept candidate finished, the others as sampled (all
+    finished with ``finish_all``)."""
+    motions = result.motions
+    raw = getattr(motions, "raw", None)
+    picked = [motions[i] if finish_all or raw is None or i == result.best else raw(i) for i in range(len(motions))]
+    return np.stack([m.joints() for m in picked]).astype(np.float32)
+
+
 def _run(args: argparse.Namespace) -> int:
     from core import threads
 
@@ -112,7 +125,7 @@ def _run(args: argparse.Namespace) -> int:
     best = result.best_motion
     save_motion_npz(
         args.out, best, scores=result.scores.astype(np.float32), best=np.int64(result.best),
-        candidate_joints=np.stack([m.joints() for m in result.motions]).astype(np.float32),
+        candidate_joints=candidate_joints(result, args.finish_all),
         fronts=np.array(result.fronts),
     )
     if args.bvh is not None:
