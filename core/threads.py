@@ -1,22 +1,29 @@
 """How many threads torch may use: a policy that does not collapse when other work
 (Blender's own threads, a render, another process) shares the cores.
 
-Measured on the 2-core development machine (issue 18, ``tools/bench_threads.py``): the
-models are small (10 candidates of 35 tokens), so a second thread gains little on a
-quiet machine, and with a second CPU-bound process on the cores torch's default (one
-OpenMP thread per core, spinning at every barrier) made a 10-candidate sample 7-14x
-slower, while one thread per *spare physical core* stays within 2x. The policy:
+Measured on the 2-core development machine (issue 18, ``tools/bench_threads.py``, 10
+candidates with the shipped defaults, the machine shared with two other engineers'
+tests: load average 8-9): torch's default, one OpenMP thread per core *spinning* at
+every barrier, took 12.4 s a generation (15.3 s with one more busy process beside it):
+a spinning thread that loses its core stalls every other one at the next barrier. The
+same two threads told not to spin (``OMP_WAIT_POLICY=PASSIVE``) took 0.87 s (0.86 s
+with the extra process), one thread 1.47 s (1.52 s). So the collapse is the spinning,
+not the thread count. The policy:
 
-* ``threads = clamp(physical cores - RESERVED_CORES, 1, MAX_THREADS)`` -- physical, not
-  logical, cores (hyper-threads share the units these kernels saturate), one core left
-  for the host (Blender's UI and depsgraph, the other process), at most MAX_THREADS
-  (beyond that the small kernels only pay for synchronisation);
-* the OpenMP threads do not spin when idle (``OMP_WAIT_POLICY=PASSIVE``; only where the
-  variable is unset and torch is not imported yet, see :func:`prefer_passive_waiting`);
+* OpenMP threads do not spin when idle (``OMP_WAIT_POLICY=PASSIVE``), set where it can
+  still take effect: the variable unset and torch not imported yet
+  (:func:`prefer_passive_waiting`; ``python -m core`` and the add-on call it before
+  anything loads torch);
+* then one thread per *physical* core (hyper-threads share the units these kernels
+  saturate), at most MAX_THREADS (beyond that the small kernels only pay for
+  synchronisation);
+* where OpenMP may spin (torch was loaded by someone else first, or the variable says
+  ACTIVE), one core is left free: ``physical - 1`` (1 on a 2-core machine), since a
+  spinning thread that loses its core is what collapses;
 * inter-op parallelism off (one inter-op thread: nothing here runs graph-parallel).
 
-``$NIFTY_THREADS`` overrides the count (as the add-on's preference does: 0 = the policy).
-``core`` never imports bpy: the add-on passes its preference in.
+``$NIFTY_THREADS`` overrides the count (as the add-on's Threads preference does; 0 = the
+policy). ``core`` never imports bpy: the add-on passes its preference in.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ from __future__ import annotations
 import os
 import sys
 
-RESERVED_CORES = 1
+RESERVED_CORES = 1     # left free where OpenMP may spin
 MAX_THREADS = 4
 ENV = "NIFTY_THREADS"
 
@@ -83,10 +90,19 @@ def _linux_physical() -> int | None:
     return len(cores) or None
 
 
-def policy_threads(physical: int | None = None) -> int:
-    """The policy's thread count for ``physical`` cores (default: this machine's)."""
+def passive_waiting() -> bool:
+    """Whether OpenMP's idle threads sleep rather than spin: ``OMP_WAIT_POLICY`` says
+    PASSIVE (read by OpenMP when torch loads; :func:`prefer_passive_waiting` sets it only
+    before that, so where torch came first and the variable is unset this is False)."""
+    return os.environ.get("OMP_WAIT_POLICY", "").strip().upper() == "PASSIVE"
+
+
+def policy_threads(physical: int | None = None, passive: bool | None = None) -> int:
+    """The policy's thread count for ``physical`` cores (default: this machine's) with
+    OpenMP waiting ``passive`` (default: as set now)."""
     physical = physical_cores() if physical is None else int(physical)
-    return max(1, min(physical - RESERVED_CORES, MAX_THREADS))
+    passive = passive_waiting() if passive is None else passive
+    return max(1, min(physical - (0 if passive else RESERVED_CORES), MAX_THREADS))
 
 
 def chosen_threads(requested: int | None = None) -> int:
@@ -103,10 +119,9 @@ def prefer_passive_waiting() -> bool:
     """Ask OpenMP not to spin-wait (``OMP_WAIT_POLICY=PASSIVE``), where that can still
     take effect: the variable unset and torch not imported yet. Returns whether it is
     set now. Called by ``python -m core`` and by the add-on before core loads torch."""
-    if "torch" in sys.modules:
-        return os.environ.get("OMP_WAIT_POLICY", "").upper() == "PASSIVE"
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-    return os.environ["OMP_WAIT_POLICY"].upper() == "PASSIVE"
+    if "torch" not in sys.modules:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    return passive_waiting()
 
 
 _APPLIED: list = [None]

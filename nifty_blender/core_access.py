@@ -53,7 +53,16 @@ def core(name: str):
     except KeyError:
         raise KeyError(f"core module {name!r} is not in core_access.CORE_MODULES ({', '.join(CORE_MODULES)})") \
             from None
+    if not _PREPARED:
+        # before core's first import loads torch: OpenMP's idle threads sleep instead of
+        # spinning (core.threads: spinning threads collapse when Blender or another
+        # process uses the cores)
+        importlib.import_module(f"{core_root()}.threads").prefer_passive_waiting()
+        _PREPARED.append(True)
     return importlib.import_module(f"{core_root()}.{path}")
+
+
+_PREPARED: list = []
 
 
 def errors():

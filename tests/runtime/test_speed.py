@@ -137,7 +137,13 @@ def test_candidates_are_finished_when_first_read():
 
 
 def test_thread_policy(monkeypatch):
-    assert [threads.policy_threads(n) for n in (1, 2, 3, 4, 8, 64)] == [1, 1, 2, 3, 4, 4]
+    assert [threads.policy_threads(n, passive=False) for n in (1, 2, 3, 4, 8, 64)] == [1, 1, 2, 3, 4, 4]
+    assert [threads.policy_threads(n, passive=True) for n in (1, 2, 3, 4, 8, 64)] == [1, 2, 3, 4, 4, 4]
+    monkeypatch.setenv("OMP_WAIT_POLICY", "passive")
+    assert threads.passive_waiting() and threads.policy_threads(2) == 2
+    monkeypatch.setenv("OMP_WAIT_POLICY", "ACTIVE")
+    assert not threads.prefer_passive_waiting()  # torch is loaded here: nothing can change
+    assert threads.policy_threads(2) == 1
     monkeypatch.delenv(threads.ENV, raising=False)
     assert threads.chosen_threads(3) == 3
     assert threads.chosen_threads() == threads.policy_threads()
