@@ -63,7 +63,7 @@ def main(argv=None) -> int:
     fast = summary_row(evaluate_scenes(models, scenes, args.action, run))
     out["defaults_row"] = fast
     if not args.skip_paper:
-        paper_models = replace(models, settings=replace(d, gradient="input", ancestral=True))
+        paper_models = replace(models, settings=type(d).reference(d))
         paper = summary_row(evaluate_scenes(paper_models, scenes, args.action, run))
         out["paper_row"] = paper
         out["paper_over_defaults_time_ratio"] = paper["seconds_per_scene"] / fast["seconds_per_scene"]

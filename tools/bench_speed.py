@@ -122,11 +122,13 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
 
     load_start = os.getloadavg()
+    from core import threads
+
+    threads.prefer_passive_waiting()  # before torch loads, as python -m core and the add-on do
     t_import = time.perf_counter()
     import numpy as np
     import torch
 
-    from core import threads
     from core.commands.eval import make_scenes
     from core.factory.evaluation.protocol import EvalRun
     from core.generate import generate_interaction, load_models
