@@ -88,10 +88,16 @@ def last_frame_gaps(states: torch.Tensor, conditions: Conditions, fps: float = 3
 
 def nearest_gap(tree: scipy.spatial.cKDTree, points: np.ndarray, stride: int = 16) -> float:
     """min over ``points`` of the distance to the tree's nearest point, exactly: every
-    ``stride``-th point first gives an upper bound, then the full query only searches
-    within it (the tree prunes every branch farther away; the minimum is unchanged)."""
+    ``stride``-th point first gives an upper bound b; a point outside the tree's bounding
+    box grown by b is farther than b from every tree point, so only the points inside it
+    are queried, and only within b (the tree prunes every branch farther away); the
+    minimum is unchanged."""
     bound = float(tree.query(points[::stride], k=1)[0].min())
-    near = tree.query(points, k=1, distance_upper_bound=np.nextafter(bound, np.inf))[0]
+    reach = np.nextafter(bound, np.inf)
+    inside = np.all((points >= tree.mins - reach) & (points <= tree.maxes + reach), axis=1)
+    if not inside.any():
+        return bound
+    near = tree.query(points[inside], k=1, distance_upper_bound=reach)[0]
     return float(min(near.min(), bound))
 
 
