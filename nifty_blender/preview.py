@@ -17,9 +17,11 @@ and seed, through the same job runner as Generate (:func:`nifty_blender.job.new_
 refreshes the preview: nothing is keyed. :func:`tick` is that timer's body with an
 explicit clock, so tests drive it directly.
 
-Progressive (issue 18): a regeneration first runs a coarse pass
-(``runtime.PREVIEW_COARSE_STEPS`` sampler steps, the rest of the settings the panel's)
-and shows it, then the panel's own steps refine it; a further change drops whichever
+Progressive (issue 18): where the panel asks for ``runtime.PREVIEW_COARSE_FROM`` steps or
+more, a regeneration first runs a coarse pass (``runtime.PREVIEW_COARSE_STEPS`` sampler
+steps, the rest of the settings the panel's) and shows it, then the panel's own steps
+refine it (with fewer steps one pass is as quick as the coarse one: the scene, ranking
+and recovery cost the same); a further change drops whichever
 pass is running and restarts the pause (cancel and restart).
 """
 
@@ -32,7 +34,7 @@ from . import runtime
 from .core_access import input_error, is_user_error
 from .joints import PARENTS
 from .preview_lines import DrawItem, PreviewData, candidate_joints, draw_items
-from .runtime import PREVIEW_COARSE_STEPS, REGEN_DELAY_S
+from .runtime import PREVIEW_COARSE_FROM, PREVIEW_COARSE_STEPS, REGEN_DELAY_S
 
 # (The job runner, nifty_blender.job, is imported on first use: registering stays light.)
 
@@ -302,8 +304,9 @@ def regenerate_now(context) -> PreviewData | None:
 
 def _coarse(job):
     """The coarse first pass of ``job`` (its inputs with PREVIEW_COARSE_STEPS steps), or
-    None where the panel asks for no more steps than that. The full job is kept on it."""
-    if job.inputs.steps <= PREVIEW_COARSE_STEPS:
+    None where the panel asks for fewer than PREVIEW_COARSE_FROM steps. The full job is
+    kept on it."""
+    if job.inputs.steps < max(PREVIEW_COARSE_FROM, PREVIEW_COARSE_STEPS + 1):
         return None
     from dataclasses import replace
 

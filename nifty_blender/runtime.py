@@ -14,7 +14,9 @@ import time
 from dataclasses import dataclass, field
 
 REGEN_DELAY_S = 0.3       # pause after the last change before the preview regenerates (issue 18: was 0.8)
-PREVIEW_COARSE_STEPS = 2  # the preview's first, coarse pass (then the panel's steps refine it)
+PREVIEW_COARSE_STEPS = 2  # the preview's first, coarse pass (then the panel's steps refine it) ...
+PREVIEW_COARSE_FROM = 6   # ... where the panel asks for at least this many steps: measured (bench_addon),
+                          # with the shipped 4 the coarse pass came no sooner than one full pass
 
 
 class Debouncer:

@@ -134,6 +134,7 @@ def preview_refresh(bpy) -> dict:
             "first_refresh_s": round(first[0], 3),
             "first_refresh_in_blender_s": round(first[0] + (first[1] - 1) * job.TICK_INTERVAL_S, 3),
             "coarse_steps": getattr(runtime, "PREVIEW_COARSE_STEPS", None), "steps": s.steps,
+            "coarse_pass": s.steps >= getattr(runtime, "PREVIEW_COARSE_FROM", 10**9),
             "plus_debounce_pause_s": runtime.REGEN_DELAY_S, "candidates": after.num_candidates}
 
 
@@ -190,10 +191,15 @@ def main(argv=None) -> int:
         refreshes.append(preview_refresh(bpy))
     figures["preview_refreshes"] = refreshes
     figures["preview_refresh"] = r = sorted(refreshes, key=lambda x: x["compute_s"])[len(refreshes) // 2]
-    print(f"preview refresh after a slider move (after the {r['plus_debounce_pause_s']} s pause): the coarse "
-          f"{r['coarse_steps']}-step ghosts in {r['first_refresh_s']:.2f} s ({r['first_refresh_in_blender_s']:.2f} s with "
-          f"the timer's gaps), the {r['steps']}-step ones in {r['compute_s']:.2f} s of sampling in {r['ticks']} timer "
-          f"ticks ({r['wall_in_blender_s']:.2f} s with the gaps)", flush=True)
+    if not r["coarse_pass"]:
+        print(f"preview refresh after a slider move (after the {r['plus_debounce_pause_s']} s pause): "
+              f"{r['compute_s']:.2f} s of sampling in {r['ticks']} timer ticks ({r['wall_in_blender_s']:.2f} s with "
+              f"the timer's gaps), {r['steps']} steps, one pass", flush=True)
+    else:
+        print(f"preview refresh after a slider move (after the {r['plus_debounce_pause_s']} s pause): the coarse "
+              f"{r['coarse_steps']}-step ghosts in {r['first_refresh_s']:.2f} s ({r['first_refresh_in_blender_s']:.2f} s "
+              f"with the timer's gaps), the {r['steps']}-step ones in {r['compute_s']:.2f} s of sampling in {r['ticks']} "
+              f"timer ticks ({r['wall_in_blender_s']:.2f} s with the gaps)", flush=True)
     s.guidance = 1.0
     from nifty_blender import preview
 

@@ -357,7 +357,7 @@ def test_a_change_shows_a_coarse_preview_first_then_the_full_one():
 
     fresh_scene()
     _, _, s = _setup(candidates=2)
-    s.steps = 6
+    s.steps = runtime.PREVIEW_COARSE_FROM
     bpy.ops.nifty.preview_sit()
     old = preview.get()
     s.seed = 3
@@ -368,7 +368,7 @@ def test_a_change_shows_a_coarse_preview_first_then_the_full_one():
             shown.append(preview.get())
     if preview.get() is not (shown[-1] if shown else old):
         shown.append(preview.get())
-    assert [d.job.inputs.steps for d in shown] == [runtime.PREVIEW_COARSE_STEPS, 6]
+    assert [d.job.inputs.steps for d in shown] == [runtime.PREVIEW_COARSE_STEPS, runtime.PREVIEW_COARSE_FROM]
     assert all(d.seed == 3 for d in shown) and not preview.is_scheduled()
     # a change while the coarse pass runs drops it and restarts the pause
     s.seed = 5
@@ -378,7 +378,7 @@ def test_a_change_shows_a_coarse_preview_first_then_the_full_one():
     s.seed = 6
     assert runtime.state().regenerating is None and not runtime.state().refine_next
     assert preview.regenerate_now(bpy.context).seed == 6
-    # no coarse pass where the panel asks for no more steps than it has
-    s.steps = runtime.PREVIEW_COARSE_STEPS
+    # no coarse pass where the panel asks for fewer steps than PREVIEW_COARSE_FROM
+    s.steps = runtime.PREVIEW_COARSE_FROM - 1
     data = preview.regenerate_now(bpy.context)
-    assert data.job.inputs.steps == runtime.PREVIEW_COARSE_STEPS
+    assert data.job.inputs.steps == runtime.PREVIEW_COARSE_FROM - 1
