@@ -25,12 +25,21 @@ UPPER = [0, 3, 6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21]  # pelvis, spine, n
 
 @functools.lru_cache(maxsize=2)
 def generated(action: str) -> Motion:
-    """A real generated motion (the shipped weights), not finished."""
+    """A real generated motion (the shipped weights), not finished. Sampled with the
+    settings these tests were written on, those before issue 18 (10 DDIM steps, 5 exact
+    field gradients per step): with the 3-step defaults this lift's kept candidate keeps
+    its hands above 0.4 m, and the tests below need a body that sinks under the floor."""
+    from dataclasses import replace
+
+    from core.generate import load_models
+
     torch.set_num_threads(1)
+    models = load_models(action)
+    models = replace(models, settings=replace(models.settings, steps=10, guidance_iterations=5, field_gradient="exact"))
     obj = make_object("chair" if action == "sit" else "box", 3)
     v = np.asarray(obj.vertices) + [0.4, 2.2, 0.0]
     res = generate_interaction(GenerationRequest(action, v, obj.faces, start_xy=(0.0, -0.3), num_samples=4, seed=2,
-                                                 finish_feet=False))
+                                                 finish_feet=False), models=models)
     return res.best_motion
 
 
