@@ -80,7 +80,7 @@ class NiftySceneSettings(bpy.types.PropertyGroup):
                             description="Motions sampled in parallel; the best one is applied")
     seed: IntProperty(name="Seed", default=0, min=0, update=_sampling_changed,
                       description="Same seed, same motion")
-    steps: IntProperty(name="Steps", default=3, min=1, max=1000, soft_max=100, update=_sampling_changed,
+    steps: IntProperty(name="Steps", default=4, min=1, max=1000, soft_max=100, update=_sampling_changed,
                        description="Sampler steps: more is better quality, fewer is faster")
     # 1.5 = the shipped models' defaults.json, the setting their model cards measured
     guidance: FloatProperty(name="Guidance", default=1.5, min=0.0, soft_max=5.0, update=_sampling_changed,
