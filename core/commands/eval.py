@@ -30,8 +30,6 @@ import json
 import sys
 from pathlib import Path
 
-import torch
-
 COLUMNS = ("foot_skate", "pct_d2o_within_2cm", "d2o_p95_m", "pct_penetration_within_2cm", "num_reaching", "pct_tipped",
            "pct_front_right", "G", "seconds_per_scene")
 KIND_COLUMNS = ("foot_skate", "pct_d2o_within_2cm", "d2o_p95_m", "pct_penetration_within_2cm", "num_reaching",
@@ -65,6 +63,13 @@ def _configure(p: argparse.ArgumentParser) -> None:
                    help="ranking: penalty per m^2 of body-object gap in the last frame, 0 = the field's G alone "
                         "(default: the weights' defaults.json)")
     p.add_argument("--ancestral", action="store_true")
+    p.add_argument("--guidance-max-step", type=int_in(0, 1000), default=None,
+                   help="guide only at training steps k <= this (default: the weights' defaults.json)")
+    p.add_argument("--field-gradient", choices=("exact", "offset"), default=None,
+                   help="exact: a field backward per guidance iteration; offset: one field pass per step "
+                        "(default: the weights' defaults.json)")
+    p.add_argument("--reference", action="store_true",
+                   help="the paper's protocol (1000 ancestral steps, gradient through the denoiser)")
     p.add_argument("--weights", type=Path, default=None)
     p.add_argument("--data", type=Path, default=None,
                    help="a dataset split folder (e.g. DATA/val) to draw scenes from; default: library objects")
@@ -98,14 +103,18 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.scenes < 1 or args.samples < 1:
         raise InputError("--scenes and --samples must be at least 1")
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    from core import threads
+
+    threads.apply_policy(args.threads or None)
     folder = weights_folder(args.action, str(args.weights) if args.weights else None)
     models = load_models(args.action, str(args.weights) if args.weights else None)
     overrides = dict(steps=args.steps, guidance=args.guidance, cfg=args.cfg, guidance_iterations=args.iterations,
                      anchor_weight=args.anchor_weight, contact_weight=args.contact_weight, gradient=args.gradient,
-                     ancestral=args.ancestral or None)
+                     ancestral=args.ancestral or None, guidance_max_step=args.guidance_max_step,
+                     field_gradient=args.field_gradient)
     settings = replace(models.settings, **{k: v for k, v in overrides.items() if v is not None})
+    if args.reference:
+        settings = type(settings).reference(settings)
     if settings.anchor_weight > 0 and models.anchor_field is None:
         models = replace(models, anchor_field=load_field(folder, "field_nearest_anchor"))
     models = replace(models, settings=settings)
