@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from core.factory.progress import Progress, format_bar
+from core.factory.progress import Progress
 from core.factory.training.denoiser_training import train_denoiser
 from core.factory.training.loop import LOSS_PICTURE, TrainConfig
 from tiny_models import tiny_config, tiny_shard
@@ -25,32 +25,24 @@ class FakeTerminal(io.StringIO):
         return True
 
 
-class FakeClock:
-    def __init__(self):
-        self.t = 100.0
-
-    def __call__(self):
-        return self.t
-
-
-def test_the_bar_shows_the_share_the_counts_and_the_eta():
-    line = format_bar(19, 50, 72.0, "data sit", "unit", "412 sequences")
-    assert line.startswith("data sit:  38%|███████▌") and "| 19/50 units [01:12<01:57, 3.8 s/unit] 412 sequences" in line
-    assert "[00:00<?," in format_bar(0, 10, 0.0, unit="step")
-    assert format_bar(10, 10, 5.0, unit="step").startswith("100%|" + "█" * 20 + "|")
-    assert "2.0 step/s]" in format_bar(10, 20, 5.0, unit="step")
-
-
 def test_on_a_terminal_it_draws_and_logs_above_the_bar():
-    out, clock = FakeTerminal(), FakeClock()
-    with Progress(4, "eval sit", unit="scene", stream=out, clock=clock) as bar:
+    out = FakeTerminal()
+    with Progress(4, "eval sit", unit="scene", stream=out) as bar:
         for _ in range(4):
-            clock.t += 1.0
-            bar.update(1)
+            bar.update(1, postfix="ok")
         bar.write("  4/4 scenes")
     text = out.getvalue()
-    assert text.count("\r") >= 4 and "eval sit: 100%" in text and "4/4 scenes [00:04<00:00" in text
+    assert "\r" in text and "eval sit: 100%" in text and "4/4 [" in text and "scene" in text and "ok" in text
     assert "  4/4 scenes\n" in text and text.endswith("\n")
+
+
+def test_the_total_can_be_set_once_known():
+    out = FakeTerminal()
+    bar = Progress(0, "data sit", unit="unit", stream=out)
+    bar.total = 5
+    bar.update(2)
+    bar.close()
+    assert bar.total == 5 and bar.done == 2 and "2/5" in out.getvalue()
 
 
 def test_it_writes_nothing_where_stderr_is_no_terminal():
@@ -88,4 +80,4 @@ def test_training_on_a_terminal_draws_the_bar(tmp_path, monkeypatch):
     cfg = TrainConfig(steps=3, batch_size=8, log_every=1000, checkpoint_every=1000)
     train_denoiser(tiny_shard(), tiny_config(), cfg, None, log=None)
     text = term.getvalue()
-    assert "\r" in text and "3/3 steps" in text and "loss " in text
+    assert "\r" in text and "3/3 [" in text and "step" in text and "loss " in text
