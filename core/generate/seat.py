@@ -49,6 +49,7 @@ ONSET_DROP_M = 0.03   # the sit starts when the pelvis leaves its first height b
 UP = 0.7              # a face whose normal's z is over this faces up
 TOP_POINTS = 6000
 SMOOTH_FRAMES = 5
+NEIGHBOURS = 64       # up-facing samples looked at per point (the nearest; within 2 mm of all of them, measured)
 
 
 def up_facing_points(vertices: np.ndarray, faces: np.ndarray, count: int = TOP_POINTS) -> np.ndarray:
@@ -82,18 +83,32 @@ def seat_offsets(points: np.ndarray, tops: np.ndarray, tree: scipy.spatial.cKDTr
     them: positive when sunk, negative when hovering, NaN when no seat is under them."""
     if len(tops) == 0 or len(points) == 0:
         return float("nan")
+    return float(seat_offsets_per_frame(points[None], tops, tree)[0])
+
+
+def seat_offsets_per_frame(points: np.ndarray, tops: np.ndarray, tree: scipy.spatial.cKDTree | None = None) -> np.ndarray:
+    """``seat_offsets`` for every frame at once: points (F, S, 3) -> (F,), NaN where no seat
+    is under a frame's points. Per point, the up-facing samples within ``RADIUS_M``
+    horizontally (the ``NEIGHBOURS`` nearest: the samples lie ~1 cm apart) whose height
+    over it lies in [-``DOWN_M``, ``UP_M``]; the nearest of those in height decides."""
+    frames, count = points.shape[:2]
+    out = np.full(frames, np.nan)
+    if len(tops) == 0 or count == 0:
+        return out
     tree = tree or scipy.spatial.cKDTree(tops[:, :2])
-    offsets = []
-    for i, near in enumerate(tree.query_ball_point(points[:, :2], RADIUS_M)):
-        if not near:
-            continue
-        dz = tops[near, 2] - points[i, 2]
-        dz = dz[(dz <= UP_M) & (dz >= -DOWN_M)]
-        if len(dz):
-            offsets.append(dz[np.argmin(np.abs(dz))])
-    if len(offsets) < MIN_COVER * len(points):
-        return float("nan")
-    return float(np.percentile(offsets, PERCENTILE))
+    flat = points.reshape(-1, 3)
+    k = min(NEIGHBOURS, len(tops))
+    dist, idx = tree.query(flat[:, :2], k=k, distance_upper_bound=RADIUS_M)
+    dist, idx = dist.reshape(len(flat), k), idx.reshape(len(flat), k)
+    found = np.isfinite(dist)
+    dz = np.where(found, tops[np.minimum(idx, len(tops) - 1), 2] - flat[:, 2, None], np.inf)
+    dz[(dz > UP_M) | (dz < -DOWN_M)] = np.inf
+    nearest = np.take_along_axis(dz, np.argmin(np.abs(dz), axis=1)[:, None], axis=1)[:, 0].reshape(frames, count)
+    for f in range(frames):
+        offsets = nearest[f][np.isfinite(nearest[f])]
+        if len(offsets) >= MIN_COVER * count and len(offsets):
+            out[f] = np.percentile(offsets, PERCENTILE)
+    return out
 
 
 def sit_onset(motion: Motion) -> int:
@@ -117,7 +132,7 @@ def seat_lift(motion: Motion, vertices: np.ndarray, faces: np.ndarray) -> np.nda
     points, _ = skin(rest, weights, rest_joints, motion.rotation_matrices()[window], motion.root_translation[window])
     points = points.numpy()
     tree = scipy.spatial.cKDTree(tops[:, :2])
-    depth = np.array([seat_offsets(p, tops, tree) for p in points])
+    depth = seat_offsets_per_frame(points, tops, tree)
     final = depth[-1]
     if not np.isfinite(final):
         return lift
