@@ -111,25 +111,34 @@ def approach_frames(motion: Motion, lo: np.ndarray, hi: np.ndarray) -> np.ndarra
 
 def approach_depths(motions, points: np.ndarray) -> np.ndarray:
     """(N,) per world-frame motion, the deepest object point (``points`` (P, 3) world)
-    inside the body's inner capsules over its approach frames (``approach_frames``), m."""
+    inside the body's inner capsules over its approach frames (``approach_frames``), m.
+    Motions that share a skeleton (one sampler batch) are posed and measured together."""
     out = np.zeros(len(motions))
     if len(points) == 0:
         return out
     lo, hi = points.min(0), points.max(0)
     tree = scipy.spatial.cKDTree(points)
+    groups: dict[bytes, list[int]] = {}
     for k, m in enumerate(motions):
-        frames = approach_frames(m, lo, hi)
-        if len(frames) == 0:
+        groups.setdefault(np.asarray(m.skeleton.offsets).tobytes(), []).append(k)
+    for members in groups.values():
+        skeleton = motions[members[0]].skeleton
+        picked = [(k, approach_frames(motions[k], lo, hi)) for k in members]
+        picked = [(k, f) for k, f in picked if len(f)]
+        if not picked:
             continue
-        joints, _ = forward_kinematics(torch.from_numpy(matrix_from_quat(m.rotations[frames])),
-                                       torch.from_numpy(m.root_translation[frames]), m.skeleton.offsets)
+        rotations = np.concatenate([motions[k].rotations[f] for k, f in picked])
+        roots = np.concatenate([motions[k].root_translation[f] for k, f in picked])
+        owner = np.concatenate([np.full(len(f), k) for k, f in picked])
+        joints, _ = forward_kinematics(torch.from_numpy(matrix_from_quat(rotations)), torch.from_numpy(roots),
+                                       skeleton.offsets)
         joints = joints.numpy()
         # only frames whose joints come within the thickest capsule of the object's box
-        capsules = inner_capsules(load_body_shape(DEFAULT_SHAPE, m.skeleton))   # cached per skeleton
+        capsules = inner_capsules(load_body_shape(DEFAULT_SHAPE, skeleton))   # cached per skeleton
         margin = float(capsules.radii.max())
         close = np.all(joints.min(1) < hi + margin, axis=1) & np.all(joints.max(1) > lo - margin, axis=1)
         if close.any():
-            out[k] = capsule_depths(points, joints[close], capsules, tree).max()
+            np.maximum.at(out, owner[close], capsule_depths(points, joints[close], capsules, tree))
     return out
 
 
