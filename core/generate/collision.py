@@ -31,7 +31,7 @@ import torch
 from core.body.capsules import BodyCapsules, fit_capsules
 from core.body.template import DEFAULT_SHAPE, BodyShape, load_body_shape
 from core.motion.motion import Motion
-from core.objects.point_cloud import face_areas, points_from_barycentric, sample_surface
+from core.objects.point_cloud import sample_surface_points
 from core.rotations import matrix_from_quat
 from core.skeleton import forward_kinematics
 
@@ -64,12 +64,9 @@ def inner_capsules(body: BodyShape) -> BodyCapsules:
 
 def object_points(vertices: np.ndarray, faces: np.ndarray, count: int = POINTS) -> np.ndarray:
     """(count, 3) seeded, area-weighted samples of the object's surface (world), or (0, 3)."""
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    if len(f) == 0:
+    if len(faces) == 0:
         return np.zeros((0, 3))
-    face, bary = sample_surface(face_areas(v, f), count, seed=0)
-    return points_from_barycentric(v, f, face, bary)
+    return sample_surface_points(vertices, faces, count, seed=0).astype(np.float64)
 
 
 def capsule_depths(points: np.ndarray, joints: np.ndarray, capsules: BodyCapsules,

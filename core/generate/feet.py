@@ -281,8 +281,8 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
     """Soles on the floor and planted feet held still (see the module docstring).
 
     motion: world frame, floor at z = 0 (any frame rate). pelvis_lift: (F,) metres to
-    raise the whole body by (``seat.seat_lift``) after the planted frames are found, so
-    the legs bend to keep planted feet on the floor."""
+    raise the whole body by (``seat.seat_lift``; negative lowers it onto a seat) after the
+    planted frames are found, so the legs bend to keep planted feet on the floor."""
     fps = motion.fps
     local = motion.rotation_matrices()
     root = motion.root_translation.copy()

@@ -1,14 +1,13 @@
-"""The generation path's finishing: the feet (``feet.py``: soles on the floor, planted
-feet held by leg IK), and where asked a sit settled on its seat first (``seat.py``). The
-path runs it on every candidate; the add-on runs it on the candidate it keys (Clean Up
-Feet).
+"""The generation path's finishing: where the action is a sit, the buttocks put on the
+seat's top surface read from the mesh (``seat.py``, ``GenerationSettings.settle_seat``, on
+by default), then the feet (``feet.py``: soles on the floor, planted feet held and the
+swing foot lifted, by leg IK). The path runs it on the candidates as they are read; the
+add-on runs it on the candidate it keys (Clean Up Feet).
 
-Seat settling is off by default (``GenerationSettings.settle_seat``): measured on 30
-library sit scenes keyed onto the default character, it lifts the final pelvis from a
-median 2.4 cm below the seat's top to 7.7 cm above it (real seated CMU anchors: 8-28 cm,
-median 17), but the last-frame body then touches the seat (D2O <= 2 cm) in 70% of the
-scenes instead of 83%: where the guided pose sinks in, it does not rest where lifting
-puts it. Reaching must not suffer, so it waits for a better seat pose (issue 15)."""
+Seat settling was measured off on 2026-12-16 (it then over-lifted: the body it measured
+had its buttocks stretched 31.5 cm under the hips, see ``core.body.adapt``); on the
+corrected body it keeps reaching at 100% and puts the keyed pelvis 6-8 cm over the seat
+(the sit model card, 2026-12-18)."""
 
 from __future__ import annotations
 

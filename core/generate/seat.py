@@ -35,7 +35,7 @@ import scipy.spatial
 from core.body.skinning import skin
 from core.body.template import DEFAULT_SHAPE, load_body_shape
 from core.motion.motion import Motion
-from core.objects.point_cloud import face_areas, points_from_barycentric, sample_surface
+from core.objects.point_cloud import face_areas, sample_surface_points
 from core.skeleton import JOINT_INDEX
 
 PELVIS = JOINT_INDEX["pelvis"]
@@ -64,8 +64,7 @@ def up_facing_points(vertices: np.ndarray, faces: np.ndarray, count: int = TOP_P
     up = normal[:, 2] > UP * np.maximum(np.linalg.norm(normal, axis=1), 1e-12)
     if not up.any() or area[up].sum() <= 0:
         return np.zeros((0, 3))
-    face, bary = sample_surface(np.where(up, area, 0.0), count, seed=0)
-    return points_from_barycentric(v, f, face, bary)
+    return sample_surface_points(v, f, count, seed=0, weights=np.where(up, area, 0.0)).astype(np.float64)
 
 
 def buttock_points(skeleton) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
