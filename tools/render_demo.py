@@ -95,8 +95,22 @@ def write_png(path, image) -> None:
     _write_png(path, image, level=6)
 
 
-def _render_strip(bpy, scene, out_png: Path, frames=FRAMES, quiet=True) -> None:
-    """Render ``frames`` with the scene's camera and write them side by side as a PNG."""
+def image_pixels(bpy, path) -> "np.ndarray":
+    """(H, W, 3) uint8 of an image file, top row first, read by Blender."""
+    import numpy as np
+
+    img = bpy.data.images.load(str(path))
+    try:
+        w, h = img.size
+        px = np.empty(w * h * 4, dtype=np.float32)
+        img.pixels.foreach_get(px)
+    finally:
+        bpy.data.images.remove(img)
+    return (np.clip(px.reshape(h, w, 4)[::-1, :, :3], 0, 1) * 255).astype(np.uint8)
+
+
+def render_frames(bpy, scene, frames=FRAMES, quiet=True) -> "np.ndarray":
+    """(H, W * len(frames), 3) uint8: ``frames`` rendered with the scene's camera, side by side."""
     import numpy as np
 
     tiles = []
@@ -106,14 +120,30 @@ def _render_strip(bpy, scene, out_png: Path, frames=FRAMES, quiet=True) -> None:
             scene.render.filepath = os.path.join(tmp, f"f{frame}.png")
             with _quiet() if quiet else contextlib.nullcontext():
                 bpy.ops.render.render(write_still=True)
-            img = bpy.data.images.load(scene.render.filepath)
-            w, h = img.size
-            px = np.empty(w * h * 4, dtype=np.float32)
-            img.pixels.foreach_get(px)
-            px = px.reshape(h, w, 4)[::-1, :, :3]
-            tiles.append((np.clip(px, 0, 1) * 255).astype(np.uint8))
-            bpy.data.images.remove(img)
-    write_png(out_png, np.ascontiguousarray(np.concatenate(tiles, axis=1)))
+            tiles.append(image_pixels(bpy, scene.render.filepath))
+    return np.ascontiguousarray(np.concatenate(tiles, axis=1))
+
+
+def _render_strip(bpy, scene, out_png: Path, frames=FRAMES, quiet=True) -> None:
+    """Render ``frames`` with the scene's camera and write them side by side as a PNG."""
+    write_png(out_png, render_frames(bpy, scene, frames, quiet))
+
+
+def generate_on(bpy, scene, rig, obj, action: str, seed: int, candidates: int = 10):
+    """Generate ``action`` for ``rig`` on ``obj`` through the add-on (Front Auto), with the
+    character back in its rest pose where it stood; returns the finished job (not keyed)."""
+    from nifty_blender import job as job_mod
+
+    rig.animation_data_clear()
+    for bone in rig.pose.bones:
+        bone.matrix_basis.identity()
+    scene.frame_set(1)
+    bpy.context.view_layer.update()
+    s = scene.nifty
+    s.target, s.character, s.candidates, s.seed, s.object_front = obj, rig, candidates, seed, "AUTO"
+    job = job_mod.new_job(bpy.context, action, generator=job_mod.nifty_steps)
+    job.run()
+    return job
 
 
 def main(argv=None) -> int:

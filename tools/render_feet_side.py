@@ -28,46 +28,28 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     import bpy
 
-    from render_demo import FRAMES, _camera, _render_strip, _scene, write_png
-    from nifty_blender import job as job_mod
+    from render_demo import FRAMES, _camera, _scene, generate_on, render_frames, write_png
     from nifty_blender.scene_make import add_library_object
 
     scene = _scene(bpy, resolution=(400, 300))
     bpy.ops.nifty.add_character()
     rig = bpy.context.object
     args.out.mkdir(parents=True, exist_ok=True)
-    import tempfile
 
     for action, kind in (("sit", "chair"), ("lift", "box")):
         for o in [o for o in bpy.data.objects if o.type == "MESH" and o.parent is None]:
             bpy.data.objects.remove(o, do_unlink=True)
         obj, _ = add_library_object(bpy.context, kind, 0, (0.0, 2.5, 0.0), math.pi)
-        rig.animation_data_clear()  # the character back where it stood, in its rest pose
-        for bone in rig.pose.bones:
-            bone.matrix_basis.identity()
-        scene.frame_set(1)
-        bpy.context.view_layer.update()
-        s = scene.nifty
-        s.target, s.character, s.candidates, s.seed, s.object_front = obj, rig, 10, args.seed, "AUTO"
-        job = job_mod.new_job(bpy.context, action, generator=job_mod.nifty_steps)
-        job.run()
+        job = generate_on(bpy, scene, rig, obj, action, args.seed)
         # side on, at the floor's level: the floor is a line; a sole below it is hidden
         for cam in [o for o in bpy.data.objects if o.type == "CAMERA"]:
             bpy.data.objects.remove(cam, do_unlink=True)
         _camera(bpy, scene, (0.0, 1.25), name="Side", floor_size=14.0, offset=(4.2, 0.0, 0.12))
         rows = []
-        with tempfile.TemporaryDirectory() as tmp:
-            for cleanup in (False, True):
-                job.inputs.clean_up_feet = cleanup
-                job.apply(bpy.context)
-                strip = Path(tmp) / f"{action}_{cleanup}.png"
-                _render_strip(bpy, scene, strip, FRAMES)
-                img = bpy.data.images.load(str(strip))
-                w, h = img.size
-                px = np.empty(w * h * 4, dtype=np.float32)
-                img.pixels.foreach_get(px)
-                rows.append((np.clip(px.reshape(h, w, 4)[::-1, :, :3], 0, 1) * 255).astype(np.uint8))
-                bpy.data.images.remove(img)
+        for cleanup in (False, True):
+            job.inputs.clean_up_feet = cleanup
+            job.apply(bpy.context)
+            rows.append(render_frames(bpy, scene, FRAMES))
         out = args.out / f"feet_side_{action}.png"
         gap = np.full((6, rows[0].shape[1], 3), 255, np.uint8)
         write_png(out, np.ascontiguousarray(np.concatenate([rows[0], gap, rows[1]], axis=0)))
