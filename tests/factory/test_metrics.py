@@ -291,3 +291,38 @@ def test_a_flipped_pseudonormal_sign_is_confirmed_by_the_winding_number():
     fast = compute_metrics(motion, action="sit", obj=obj, approach=1, penetration_method="pseudonormal").penetration_m
     assert exact == 0.0
     assert fast == 0.0
+
+
+# --- foot skating on the sole (ours, beside the paper's toe-joint form) --------------------
+
+
+def test_sole_skating_weighs_by_the_sole_height_not_the_toe_joint():
+    from core.factory.metrics.foot_skate import sole_foot_skating
+
+    # the toe joint 3 cm up (over H: the paper's form counts nothing), the sole on the floor
+    speed, fps, frames = 0.3, 30.0, 31
+    xy = np.stack([speed * np.arange(frames) / fps, np.zeros(frames)], axis=1)
+    toe = toe_track(np.full(frames, 0.03), xy)
+    assert foot_skating(toe, fps) == 0.0
+    assert sole_foot_skating(toe, np.zeros(frames), fps) == pytest.approx(100 * speed / 30, rel=1e-9)
+    # a sole 1 cm up weighs 2 - 2^(0.4)
+    assert sole_foot_skating(toe, np.full(frames, 0.01), fps) == pytest.approx(
+        100 * speed / 30 * (2 - 2 ** 0.4), rel=1e-9)
+    with pytest.raises(ValueError):
+        sole_foot_skating(toe, np.zeros(frames - 1), fps)
+
+
+def test_a_standing_body_gliding_on_its_soles_skates_in_compute_metrics(body):
+    # the default body standing with its soles on the floor, gliding 1 cm a frame
+    from core.generate.feet import sole_points
+
+    frames = 20
+    skeleton = body.skeleton
+    lowest = min(float(rest[:, 2].min()) for rest, _, _ in sole_points(skeleton).feet)
+    rot = np.tile(IDENTITY_QUAT, (frames, NUM_JOINTS, 1))
+    trans = np.tile(body.rest_joints[0], (frames, 1)) - [0, 0, lowest]
+    trans[:, 1] += 0.01 * np.arange(frames)
+    wall = box([-0.5, 3.0, 0.0], [0.5, 3.5, 1.0])
+    m = compute_metrics(Motion(rot, trans, skeleton), wall.vertices, wall.faces, "sit", approach=8)
+    assert m.sole_skate == pytest.approx(1.0, abs=0.02)     # 1 cm a frame, the sole on the floor
+    assert m.foot_skate < m.sole_skate

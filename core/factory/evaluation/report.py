@@ -25,6 +25,8 @@ MAIN_COLUMNS = (
     ("% skel. dist <= 25 cm", "pct_skeleton_within_25cm", 1), ("contact IoU", "contact_iou", 2),
     ("%pen <= 2 cm (paper's)", "pct_penetration_sum_within_2cm", 1),
 )
+# ours, beside the paper's foot skate: the same formula weighted by the sole's height
+SOLE_SKATE_COLUMN = ("foot skate, sole (cm/frame)", "sole_skate", 3)
 EXTRA_COLUMNS = (
     ("skel. dist, mean per joint (m)", "skeleton_distance_m", 3), ("%pen <= 2 cm, deepest point (ours)",
                                                                     "pct_penetration_within_2cm", 1),
@@ -55,7 +57,7 @@ def main_table(action: str, res: dict) -> list[str]:
             rows[f"{method} (paper)"] = dict(zip(PAPER_KEYS, PAPER[action][method]))
         elif method == "Cond. VAE":
             rows["Cond. VAE (paper)"] = {}
-    return table(rows, MAIN_COLUMNS + EXTRA_COLUMNS)
+    return table(rows, MAIN_COLUMNS + (SOLE_SKATE_COLUMN,) + EXTRA_COLUMNS)
 
 
 def _better(a, b, higher: bool) -> bool | None:
@@ -74,7 +76,8 @@ def against_paper(action: str, res: dict) -> list[str]:
     """Where our number and the paper's differ by more than a small margin, one line each
     with the reason we think it differs (the reasons: ``DIFFERENCES``)."""
     reasons = {
-        "foot_skate": "the toe joint of a finished motion stands over the planted sole (below, first point)",
+        "foot_skate": "the toe joint of a finished motion stands over the planted sole; the sole column beside "
+                      "it counts the feet on the floor (below, first point)",
         "pct_d2o_within_2cm": "our ranking adds the body-surface contact penalty and the approach's collisions to the "
                               "field's energy, and the motion is finished on its seat (README, 'Ranking the "
                               "candidates'); our scenes are library objects 1-5 m in front of the person",
@@ -150,7 +153,7 @@ def charts(out: Path, action: str, res: dict) -> list[str]:
                   (0.0, 100.0))
         names.append(f"per_object_{key}_{action}.png")
     if res["samples"]:
-        ns = [int(n) for n in res["samples"]]
+        ns = sorted(int(n) for n in res["samples"])
         line_chart(out / f"samples_{action}.png", f"{action}: NIFTY best of n candidates",
                    {"%D2O <= 2 cm": (ns, [res["samples"][str(n)]["pct_d2o_within_2cm"] for n in ns]),
                     "%pen <= 2 cm (paper's)": (ns, [res["samples"][str(n)]["pct_penetration_sum_within_2cm"]
@@ -165,13 +168,16 @@ def charts(out: Path, action: str, res: dict) -> list[str]:
 DIFFERENCES = """\
 Why our numbers differ from the paper's where they do (what we think, and what we measured):
 
-* **Foot skating reads about 0.** The paper's foot skating is measured on the right toe
-  joint. Every motion of the generation path is finished (`core/generate/feet.py`: soles
-  on the floor, planted feet held by leg IK), and on a finished motion the toe joint
-  stands about 3 cm over a planted sole, above the metric's 2.5 cm height scale, so it
-  hardly ever counts as planted. The keyed character's sole-based skating is measured by
-  `tools/eval_keyed.py` (README, issue 15), not here. Every row is finished the same way,
-  so the column does not separate the methods.
+* **Foot skating (the paper's column) reads about 0.** The paper's foot skating is
+  measured on the right toe joint. Every motion of the generation path is finished
+  (`core/generate/feet.py`: soles on the floor, planted feet held by leg IK), and on a
+  finished motion our body's toe joint stands about 3 cm over a planted sole, above the
+  metric's 2.5 cm height scale, so it hardly ever counts as planted. The column beside
+  it, "foot skate, sole", is the same formula weighted by the height of the right foot's
+  lowest sole point (the body skinned): it counts the steps where the foot is on the
+  floor, and it is the one that separates the methods. The keyed character's skating,
+  against real CMU clips through the same keying, is `tools/eval_keyed.py` (README,
+  issue 15).
 * **Skeleton distances are larger than the paper's** (metres summed over 22 joints). The
   anchors are the 59 sit / 44 lift CMU anchor poses (with mirror images) in the frames of
   the objects *fitted under them*; the test objects are library objects of other sizes
@@ -239,15 +245,16 @@ def write_report(results: dict, out: str | Path, command: str) -> Path:
                   "over the few motions that reach the object at all: the \"reaching\" column.)"]
         if res["samples"]:
             lines += ["", "### Number of samples (NIFTY, best of the first n candidates by its ranking)", ""]
-            lines += table({f"n = {n}": row for n, row in res["samples"].items()}, MAIN_COLUMNS + EXTRA_COLUMNS[:2])
+            by_n = sorted(res["samples"].items(), key=lambda item: int(item[0]))  # (results.json sorts "10" before "2")
+            lines += table({f"n = {n}": row for n, row in by_n}, MAIN_COLUMNS + (SOLE_SKATE_COLUMN,) + EXTRA_COLUMNS[:2])
         if res["ablations"]:
             lines += ["", "### Field ablations (shipped weights; the learned field replaced, the same scenes)", ""]
-            lines += table(res["ablations"], MAIN_COLUMNS + EXTRA_COLUMNS[:2])
+            lines += table(res["ablations"], MAIN_COLUMNS + (SOLE_SKATE_COLUMN,) + EXTRA_COLUMNS[:2])
         lines += ["", "### Per object kind", ""]
         for method, per in res["per_kind"].items():
             lines += [f"{method}:", ""]
             lines += table({f"{k} (n={row['n']})": row for k, row in per.items()},
-                           MAIN_COLUMNS[1:] + EXTRA_COLUMNS[1:3])
+                           MAIN_COLUMNS[1:] + (SOLE_SKATE_COLUMN,) + EXTRA_COLUMNS[1:3])
             lines += [""]
         lines += ["### Penetration against N_A (the appendix's curves)", "",
                   "The paper's penetration of the motions that reach the object, for each N_A (frames of the "

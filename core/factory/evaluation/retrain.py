@@ -120,7 +120,7 @@ def run_retrain(config: RetrainConfig, out_dir=None, log=None) -> dict:
 
 
 def markdown(result: dict) -> str:
-    from core.factory.evaluation.report import MAIN_COLUMNS, table
+    from core.factory.evaluation.report import MAIN_COLUMNS, SOLE_SKATE_COLUMN, table
 
     cfg = result["config"]
     lines = [f"Small scale on the CPU: every variant's field trained {cfg['steps']} steps (batch {cfg['batch']}, a "
@@ -133,5 +133,5 @@ def markdown(result: dict) -> str:
         lines += [f"{action}:", ""]
         rows = {f"{k} ({v['anchors']}/{v['of']} anchors, {v['motions']} motions)": res["rows"][k]
                 for k, v in res["notes"].items()}
-        lines += table(rows, MAIN_COLUMNS) + [""]
+        lines += table(rows, MAIN_COLUMNS + (SOLE_SKATE_COLUMN,)) + [""]
     return "\n".join(lines)

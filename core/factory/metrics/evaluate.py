@@ -15,7 +15,7 @@ from core.body.template import DEFAULT_SHAPE, BodyShape, load_body_shape
 from core.errors import InputError
 from core.factory.metrics.anchors import AnchorSet, skeleton_distances
 from core.factory.metrics.approach import approach_frames, check_action
-from core.factory.metrics.foot_skate import foot_skating
+from core.factory.metrics.foot_skate import foot_skating, sole_foot_skating
 from core.factory.metrics.object_geometry import ObjectGeometry, object_geometry
 from core.factory.metrics.hands import both_hands_on
 from core.factory.metrics.penetration import penetration_depth
@@ -51,6 +51,8 @@ class MotionMetrics:
         frame (metres; for the penetration-against-N_A curves), else empty.
     both_hands: a lift's last frame has both wrists within 5 cm of the object, on
         opposite sides or on a handle (``core.factory.metrics.hands``); None for a sit.
+    sole_skate: OURS, beside the paper's: the same formula weighted by the right sole's
+        height instead of the toe joint's (``sole_foot_skating``), cm per frame at 30 fps.
     """
 
     action: str
@@ -68,6 +70,7 @@ class MotionMetrics:
     skeleton_distance_sum_m: float = float("nan")
     penetration_sums: tuple = ()
     both_hands: bool | None = None   # lift: both wrists on the object (``hands.py``); None for a sit
+    sole_skate: float = float("nan")
 
     @property
     def reaches_object(self) -> bool:
@@ -108,6 +111,7 @@ class MetricsSummary:
     pct_penetration_sum_within_2cm: float = float("nan")
     penetration_sum_m: float = float("nan")
     pct_both_hands: float = float("nan")   # lift: % of motions with both hands on the object
+    sole_skate: float = float("nan")       # ours: the formula on the right sole's height (mean)
 
     def as_dict(self) -> dict:
         return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in asdict(self).items()}
@@ -147,6 +151,7 @@ def summarize(metrics: list[MotionMetrics]) -> MetricsSummary:
         else float("nan"),
         penetration_sum_m=float(np.mean(pen_sum)) if pen_sum else float("nan"),
         pct_both_hands=float(100.0 * np.mean(hands)) if hands else float("nan"),
+        sole_skate=_nanmean(m.sole_skate for m in metrics),
     )
 
 
@@ -154,6 +159,14 @@ def summarize(metrics: list[MotionMetrics]) -> MetricsSummary:
 def _capsules_for(body: BodyShape) -> BodyCapsules:
     # Three tapered capsules per bone: a tighter outline prunes more exact queries.
     return fit_capsules(body.vertices, body.weights, body.rest_joints, segments=3)
+
+
+def _right_sole_heights(rotations: np.ndarray, translation: np.ndarray, skeleton) -> np.ndarray:
+    """(F,) the right foot's lowest sole point per frame (the default body's plantar
+    vertices, as the feet's finishing pass finds them)."""
+    from core.generate.feet import sole_heights, sole_points
+
+    return sole_heights(rotations, translation, sole_points(skeleton))[:, 1]
 
 
 def _transform(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
@@ -256,6 +269,7 @@ def compute_metrics(
         skeleton_distance_sum_m=skel_sum,
         penetration_sums=tuple(float(x) for x in sums) if penetration_profile else (),
         both_hands=both_hands_on(joints[-1], obj) if action == "lift" else None,
+        sole_skate=sole_foot_skating(joints, _right_sole_heights(rotations, translation, motion.skeleton), motion.fps),
     )
 
 

@@ -16,6 +16,12 @@ Choices the paper leaves open, and ours: the height of a step is the mean of its
 frames' heights (so reversing time gives the same score); the mean is over all steps,
 not only the weighted ones; motions at other frame rates are scored per 1/30 s so that
 numbers compare across rates.
+
+``sole_foot_skating`` (ours, beside it): the same formula with the height of the right
+foot's lowest *sole* point (the body skinned) in place of the toe joint's. Our body's toe
+joint stands about 3 cm over its sole, above H, so on a motion whose soles rest on the
+floor the toe-joint form hardly ever counts a step as planted and reads about 0 whatever
+the feet do; the sole form counts the steps where the foot is really on the floor.
 """
 
 from __future__ import annotations
@@ -57,3 +63,30 @@ def foot_skating(
     height = 0.5 * (toe[1:, 2] + toe[:-1, 2])
     per_step = skate_weights(height, threshold) * step * (fps / REFERENCE_FPS)
     return float(100.0 * per_step.mean())
+
+
+def sole_foot_skating(
+    joints: np.ndarray,
+    sole_heights: np.ndarray,
+    fps: float = 30.0,
+    *,
+    joint: str = SKATE_JOINT,
+    threshold: float = FOOT_HEIGHT_THRESHOLD_M,
+) -> float:
+    """The paper's formula weighted by the sole's height: cm per frame at 30 fps.
+
+    Args:
+        joints: (F, 22, 3) world joint positions, Z up, floor at z = 0 (the toe joint's
+            horizontal travel is the displacement).
+        sole_heights: (F,) the height of that foot's lowest sole point per frame, metres.
+    """
+    joints = np.asarray(joints, dtype=np.float64)
+    sole = np.asarray(sole_heights, dtype=np.float64)
+    if joints.shape[0] < 2:
+        return 0.0
+    if sole.shape != (joints.shape[0],):
+        raise ValueError(f"sole_heights must be ({joints.shape[0]},), got {sole.shape}")
+    toe = joints[:, JOINT_INDEX[joint]]
+    step = np.linalg.norm(np.diff(toe[:, :2], axis=0), axis=-1)
+    height = 0.5 * (sole[1:] + sole[:-1])
+    return float(100.0 * (skate_weights(height, threshold) * step * (fps / REFERENCE_FPS)).mean())
