@@ -55,6 +55,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
                    help="field: share of each batch that is a valid pose moved a little (default 0)")
     p.add_argument("--markers", type=int, default=0,
                    help="field: body-surface markers added to the pose points (default 0: the paper's joints)")
+    p.add_argument("--frames", type=int, default=1,
+                   help="field: input frames, the last pose (default 1: the paper's field) or the last N poses")
     p.add_argument("--local", action="store_true",
                    help="field: each pose point also sees the vector to its nearest object point")
     p.add_argument("--latent", type=int, default=64, help="cvae: latent size")
@@ -138,7 +140,8 @@ def _train(args: argparse.Namespace) -> int:
                                            ("near_share", args.near_share))
            if value is not None},
     )
-    field = train_field(shard, denoiser, None if args.kind == "nearest_anchor" else FieldConfig(kind=args.kind, local=args.local, markers=args.markers),
+    field = train_field(shard, denoiser, None if args.kind == "nearest_anchor" else FieldConfig(kind=args.kind, local=args.local, markers=args.markers,
+                                                                                               frames=args.frames),
                         config, args.out / name, dist_info=dist_info, schedule=load_schedule(args.denoiser))
     if dist_info.is_main:
         component = "nearest_anchor_field" if args.kind == "nearest_anchor" else "field"

@@ -11,6 +11,10 @@ that is zero for a valid interaction pose; guidance descends its gradient.
   With ``local=True`` (our addition, an experiment; the shipped fields are without it)
   each pose point's token also gets the vector to its nearest object point: on held-out
   seats the object token alone leaves the field's zero a few cm off the seat.
+  With ``frames`` > 1 (the paper's ablation of the field's input frames) the field reads
+  the last ``frames`` poses (B, frames, 23, 3), oldest first: each pose point's token
+  gets its last position and its earlier positions relative to the last (its recent
+  motion); the offset is still the last pose's.
 * ``DistanceField`` (ablation): the same network predicting one number, the distance
   ||Y - X|| to a valid pose; energy = distance^2.
 * ``NearestAnchorField`` (ablation, non-parametric): the offset to the nearest training
@@ -47,10 +51,13 @@ class FieldConfig:
     local: bool = False           # also give each pose point the vector to its nearest object point
     local_points: int = 1024      # object points that nearest vector is found among
     markers: int = 0              # body-surface markers after the 23 pose points (core.field.markers)
+    frames: int = 1               # input frames: the last pose (the paper's field) or a window ending in it
 
     def __post_init__(self):
         if self.kind not in ("offset", "distance"):
             raise ValueError(f"a learned field's kind is 'offset' or 'distance', got {self.kind!r}")
+        if self.frames < 1:
+            raise ValueError(f"a field reads at least 1 input frame, got {self.frames}")
 
     def save(self, path: str | os.PathLike) -> None:
         with open(path, "w") as f:
@@ -70,7 +77,7 @@ class InteractionField(nn.Module):
         self.config = config
         d = config.d_model
         self.points = PointNet(d)
-        self.pose_in = nn.Linear(6 if config.local else 3, d)
+        self.pose_in = nn.Linear(3 * config.frames + (3 if config.local else 0), d)
         self.embedding = nn.Parameter(torch.randn(POSE_POINTS + config.markers + 1, d) * 0.02)
         layer = nn.TransformerEncoderLayer(
             d, config.heads, config.ff_mult * d, config.dropout, activation="gelu", batch_first=True, norm_first=True
@@ -85,17 +92,34 @@ class InteractionField(nn.Module):
 
     def predict(self, pose: torch.Tensor, object_points: torch.Tensor | None = None,
                 object_token: torch.Tensor | None = None) -> torch.Tensor:
-        """(B, 23 + markers, 3) -> offsets (B, 23 + markers, 3) or distances (B,)."""
+        """(B, 23 + markers, 3), or with ``frames`` > 1 the window (B, frames, 23 + markers, 3)
+        -> offsets of the last pose (B, 23 + markers, 3) or distances (B,)."""
         if object_token is None:
             object_token = self.encode_object(object_points)
-        features = pose
+        features = self.pose_features(pose)
+        last = pose[:, -1] if pose.ndim == 4 else pose
         if self.config.local:
-            features = torch.cat([pose, nearest_surface_vector(pose, object_points[:, : self.config.local_points])], dim=-1)
+            features = torch.cat([features, nearest_surface_vector(last, object_points[:, : self.config.local_points])],
+                                 dim=-1)
         tokens = torch.cat([object_token[:, None], self.pose_in(features)], dim=1) + self.embedding
         h = self.norm(self.encoder(tokens))
         if self.config.kind == "offset":
             return self.out(h[:, 1:])
         return self.out(h[:, 0])[:, 0]
+
+    def pose_features(self, pose: torch.Tensor) -> torch.Tensor:
+        """(B, N, 3) or (B, T, N, 3) -> (B, N, 3 T): each point's last position, then its
+        earlier positions relative to it (oldest first)."""
+        frames = self.config.frames
+        if pose.ndim == 3:
+            pose = pose[:, None]
+        if pose.shape[1] != frames:
+            raise ValueError(f"this field reads {frames} input frame(s), got a pose of {pose.shape[1]}")
+        last = pose[:, -1]
+        if frames == 1:
+            return last
+        earlier = (pose[:, :-1] - last[:, None]).permute(0, 2, 1, 3).flatten(2)   # (B, N, 3 (T - 1))
+        return torch.cat([last, earlier], dim=-1)
 
     def energy(self, pose: torch.Tensor, object_points: torch.Tensor | None = None,
                object_token: torch.Tensor | None = None) -> torch.Tensor:
@@ -148,6 +172,20 @@ class NearestAnchorField(nn.Module):
         d = torch.cdist(pose.detach().flatten(1), self.anchors.to(pose.dtype).flatten(1))
         nearest = self.anchors.to(pose.dtype)[d.argmin(dim=1)]
         return nearest - pose
+
+    def pose_features(self, pose: torch.Tensor) -> torch.Tensor:
+        """(B, N, 3) or (B, T, N, 3) -> (B, N, 3 T): each point's last position, then its
+        earlier positions relative to it (oldest first)."""
+        frames = self.config.frames
+        if pose.ndim == 3:
+            pose = pose[:, None]
+        if pose.shape[1] != frames:
+            raise ValueError(f"this field reads {frames} input frame(s), got a pose of {pose.shape[1]}")
+        last = pose[:, -1]
+        if frames == 1:
+            return last
+        earlier = (pose[:, :-1] - last[:, None]).permute(0, 2, 1, 3).flatten(2)   # (B, N, 3 (T - 1))
+        return torch.cat([last, earlier], dim=-1)
 
     def energy(self, pose: torch.Tensor, object_points=None, object_token=None) -> torch.Tensor:
         return self.predict(pose).pow(2).flatten(1).sum(-1)

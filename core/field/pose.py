@@ -5,7 +5,8 @@ The simplified pose (the paper's) is the 22 joint positions plus the root transl
 recovered for output -- forward kinematics of the 6D rotations from the root path
 integrated from the root velocity (``core.motion.pose_state``) -- so a gradient on the
 last pose reaches the rotations and every frame's root velocity (guidance on the last
-frame moves the whole path).
+frame moves the whole path). A multi-frame field (``FieldConfig.frames`` > 1, the paper's
+ablation) reads the last few frames' simplified poses: ``simplified_pose_window``.
 """
 
 from __future__ import annotations
@@ -26,14 +27,38 @@ def simplified_last_pose(states: torch.Tensor, offsets: torch.Tensor, fps: float
     """(B, F, 336) pose states (not normalised), (B, 22, 3) offsets -> (B, 23 + markers, 3)
     in the person canonical frame: the last frame's joints (FK), root translation, and
     ``markers`` body-surface markers (``core.field.markers``; 0: the paper's pose)."""
-    last = states[:, -1]
-    rot = matrix_from_sixd(last[:, LAYOUT.rotations].reshape(-1, NUM_JOINTS, 6))
-    root = root_path_from_pose_state(states, fps)[:, -1]
+    return simplified_pose_window(states, offsets, fps, markers, frames=1)[:, 0]
+
+
+def simplified_pose_window(states: torch.Tensor, offsets: torch.Tensor, fps: float = 30.0,
+                           markers: int = 0, frames: int = 1) -> torch.Tensor:
+    """(B, F, 336) pose states, (B, 22, 3) offsets -> (B, frames, 23 + markers, 3): the
+    simplified poses of the last ``frames`` frames, oldest first (a multi-frame field's
+    input, the paper's ablation of 1 / 5 / 10 / 15 input frames)."""
+    b, f = states.shape[:2]
+    if not 1 <= frames <= f:
+        raise ValueError(f"a pose window of {frames} frames needs 1..{f} frames")
+    last = states[:, f - frames:]
+    rot = matrix_from_sixd(last[..., LAYOUT.rotations].reshape(b * frames, NUM_JOINTS, 6))
+    root = root_path_from_pose_state(states, fps)[:, f - frames:].reshape(b * frames, 3)
+    offsets = offsets.repeat_interleave(frames, dim=0)
     joints, world = forward_kinematics(rot, root, offsets)
     parts = [joints, root[:, None]]
     if markers:
         parts.append(default_markers(markers).positions(joints, world))
-    return torch.cat(parts, dim=1)
+    points = torch.cat(parts, dim=1)
+    return points.reshape(b, frames, *points.shape[1:])
+
+
+def window_to_object_frame(window: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
+    """(B, T, N, 3) person-canonical pose windows -> the object's canonical frame."""
+    b, t, n, _ = window.shape
+    return to_object_frame(window.reshape(b, t * n, 3), object_pose).reshape(b, t, n, 3)
+
+
+def last_pose(pose: torch.Tensor) -> torch.Tensor:
+    """A field's input, (B, N, 3) or a window (B, T, N, 3) -> the last pose (B, N, 3)."""
+    return pose[:, -1] if pose.ndim == 4 else pose
 
 
 def to_object_frame(points: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:

@@ -18,7 +18,7 @@ from typing import Protocol
 import torch
 
 from core.diffusion.conditions import Conditions, distinct_rows
-from core.field.pose import simplified_last_pose, to_object_frame
+from core.field.pose import last_pose, simplified_pose_window, window_to_object_frame
 from core.guidance.config import GRADIENT_MODES, STEP_RULES, GuidanceConfig
 from core.guidance.contact import ContactConfig, ContactRanked
 from core.guidance.scores import CandidateScores
@@ -63,10 +63,13 @@ class FieldGuidance:
 
     def pose(self, states: torch.Tensor, conditions: Conditions) -> torch.Tensor:
         """(B, F, 336) -> (B, 23 + markers, 3) the field's input: the simplified last pose
-        in the object's frame."""
-        markers = getattr(getattr(self.field, "config", None), "markers", 0)
-        pose = simplified_last_pose(states, conditions.offsets.to(states.dtype), self.fps, markers)
-        return to_object_frame(pose, conditions.object_pose.to(states.dtype))
+        in the object's frame; for a multi-frame field (``FieldConfig.frames`` = T > 1) the
+        window of the last T poses, (B, T, 23 + markers, 3)."""
+        config = getattr(self.field, "config", None)
+        markers, frames = getattr(config, "markers", 0), getattr(config, "frames", 1)
+        window = simplified_pose_window(states, conditions.offsets.to(states.dtype), self.fps, markers, frames)
+        window = window_to_object_frame(window, conditions.object_pose.to(states.dtype))
+        return window if frames > 1 else window[:, 0]
 
     def objective(self, states: torch.Tensor, conditions: Conditions, prepared: torch.Tensor) -> torch.Tensor:
         return self.field.energy(self.pose(states, conditions), conditions.object_points, object_token=prepared)
@@ -82,10 +85,10 @@ class FieldGuidance:
             return lambda s: self.objective(s, conditions, prepared)
         with torch.no_grad():
             pose0 = self.pose(states, conditions)
-            target = pose0 + self.field.predict(pose0, conditions.object_points, object_token=prepared)
+            target = last_pose(pose0) + self.field.predict(pose0, conditions.object_points, object_token=prepared)
 
         def surrogate(s: torch.Tensor) -> torch.Tensor:
-            return (self.pose(s, conditions) - target.to(s.dtype)).pow(2).flatten(1).sum(-1)
+            return (last_pose(self.pose(s, conditions)) - target.to(s.dtype)).pow(2).flatten(1).sum(-1)
 
         return surrogate
 

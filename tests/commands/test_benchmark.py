@@ -107,8 +107,9 @@ def test_retrain_runs_every_variant(weights, tmp_path):
     (tmp_path / "data_sit").mkdir()
     shard.save(tmp_path / "data_sit" / "shard-00000.npz")
     res = run_retrain(RetrainConfig(actions=("sit",), data=str(tmp_path / "data"), steps=2, batch=4, bank_motions=4,
-                                    scenes=1, samples=2, fractions=(0.5, 1.0), weights=str(weights)))
+                                    scenes=1, samples=2, fractions=(0.5, 1.0), frames=(1, 3), weights=str(weights)))
     notes = res["actions"]["sit"]["notes"]
-    assert list(notes) == ["anchors 50%", "anchors 100%", "object canonical frame (local=False)"]
+    assert list(notes) == ["anchors 50%", "anchors 100%", "object canonical frame (local=False)", "input frames 3"]
+    assert notes["input frames 3"]["frames"] == 3 and notes["anchors 100%"]["frames"] == 1
     assert notes["anchors 50%"]["anchors"] == 2 and notes["anchors 100%"]["anchors"] == 4
     assert "anchors 50%" in res["markdown"]

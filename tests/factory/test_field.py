@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from core.factory.training.loop import TrainConfig
@@ -125,3 +126,76 @@ def test_a_local_field_sees_where_the_object_is():
     assert torch.equal(token, field.encode_object(moved))
     assert not torch.allclose(field.predict(pose, pts, token), field.predict(pose, moved, token))
     assert FieldConfig(local=True).local and not FieldConfig().local
+
+
+# --- multi-frame fields (the paper's ablation of the field's input frames) -------------
+
+
+def test_a_pose_window_ends_in_the_last_pose_and_each_frame_is_that_frame_s_pose():
+    from core.field.pose import simplified_pose_window
+
+    shard = tiny_shard(n=2)
+    states = torch.from_numpy(shard.states).double()
+    offsets = torch.from_numpy(shard.offsets).double()
+    window = simplified_pose_window(states, offsets, frames=4)
+    assert window.shape == (2, 4, 23, 3)
+    torch.testing.assert_close(window[:, -1], simplified_last_pose(states, offsets), atol=1e-12, rtol=0)
+    f = states.shape[1]
+    for i in range(4):  # frame f - 4 + i is the last pose of the motion cut after it
+        torch.testing.assert_close(window[:, i], simplified_last_pose(states[:, :f - 3 + i], offsets),
+                                   atol=1e-12, rtol=0)
+    with pytest.raises(ValueError):
+        simplified_pose_window(states, offsets, frames=f + 1)
+
+
+def test_a_multi_frame_field_reads_the_window_and_predicts_the_last_pose_offset():
+    field = InteractionField(FieldConfig(d_model=32, layers=1, frames=3))
+    window, pts = torch.randn(4, 3, 23, 3), torch.randn(4, 50, 3)
+    assert field.predict(window, pts).shape == (4, 23, 3) and field.energy(window, pts).shape == (4,)
+    # the earlier frames matter: the same last pose after another motion gives another offset
+    other = window.clone()
+    other[:, 0] += 0.3
+    assert not torch.allclose(field.predict(window, pts), field.predict(other, pts))
+    with pytest.raises(ValueError):
+        field.predict(window[:, 1:], pts)          # a 2-frame window for a 3-frame field
+    with pytest.raises(ValueError):
+        FieldConfig(frames=0)
+
+
+def test_a_window_moves_as_one_about_its_last_root():
+    window = torch.randn(8, 5, 23, 3)
+    out = random_rigid(window, FieldTrainConfig(untransformed_share=0.0), torch.Generator().manual_seed(0))
+    def pairwise(points):  # (exact; cdist's matmul form loses ~4 mm over 115 float points)
+        flat = points.reshape(8, -1, 3)
+        return (flat[:, :, None] - flat[:, None]).norm(dim=-1)
+
+    torch.testing.assert_close(pairwise(out), pairwise(window), atol=1e-4, rtol=0)
+    # the same draws as a single pose: the last pose moves exactly as it would alone
+    alone = random_rigid(window[:, -1], FieldTrainConfig(untransformed_share=0.0), torch.Generator().manual_seed(0))
+    torch.testing.assert_close(out[:, -1], alone, atol=1e-5, rtol=0)
+
+
+def test_a_multi_frame_field_trains_and_guides():
+    from core.diffusion.conditions import conditions_from_shard
+    from core.guidance import FieldGuidance
+
+    shard = tiny_shard(n=6)
+    den = tiny_denoiser(shard=shard)
+    cfg = FieldTrainConfig(train=TrainConfig(steps=80, batch_size=16, lr=3e-3, one_cycle=True, weight_decay=0.0,
+                                             log_every=1000, checkpoint_every=1000), levels=2)
+    field = train_field(shard, den, FieldConfig(d_model=32, layers=1, frames=5), cfg, log=None)
+    bank = build_bank(shard, den, cfg.levels, 0, frames=5)
+    assert bank.invalid.shape[1:] == (5, 23, 3) and bank.valid.shape[1:] == (23, 3)
+    err = field_errors(field, bank, shard)
+    assert err["after_m"] < 0.5 * err["before_m"]
+    rows = np.arange(len(shard))
+    cond = conditions_from_shard(shard, rows)
+    g = FieldGuidance(field)
+    states = torch.from_numpy(np.asarray(shard.states[rows])).float()
+    prepared = g.prepare(cond)
+    assert g.pose(states, cond).shape == (6, 5, 23, 3)
+    energy = g.objective(states, cond, prepared)
+    # the offset surrogate equals G where it is built
+    torch.testing.assert_close(g.local_objective(states, cond, prepared)(states), energy, atol=1e-4, rtol=1e-4)
+    with pytest.raises(ValueError):
+        train_field(shard, den, FieldConfig(d_model=32, layers=1, frames=5), FieldTrainConfig(near_share=0.5), log=None)

@@ -7,14 +7,15 @@
 * **the field's frame**: the same field trained on every anchor with the local-frame
   features (``FieldConfig.local``: each pose point also sees the vector to its nearest
   object point; the shipped fields use it) against the object's canonical frame alone
-  (``local=False``, the paper's field).
+  (``local=False``, the paper's field);
+* **the field's input frames** (the paper's 1 / 5 / 10 / 15): the field trained on every
+  anchor reading the last T poses of the motion (``FieldConfig.frames``; the guidance
+  gives it the window, ``core.guidance.FieldGuidance.pose``); T = 1 is the "anchors 100%"
+  row.
 
 Every variant gets the same number of training steps (``steps``: small on the CPU, say
 so in the report) and the same seeded library scenes; the rows are the benchmark's
-columns (``core.factory.evaluation.protocol``). The number of input frames of the field
-(the paper's 1 / 5 / 10 / 15) is not scripted: the guidance (``core/guidance``) reads
-the last pose only, so a multi-frame field cannot be used by the sampler without
-changing the guidance (the report says so).
+columns (``core.factory.evaluation.protocol``).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 ANCHOR_FRACTIONS = (0.10, 0.25, 0.50, 1.00)
+INPUT_FRAMES = (1, 5, 10, 15)
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,7 @@ class RetrainConfig:
     samples: int = 10
     seed: int = 0
     fractions: tuple = ANCHOR_FRACTIONS
+    frames: tuple = INPUT_FRAMES      # the field's input frames (1 = the "anchors 100%" field)
     weights: str | None = None
 
 
@@ -95,6 +98,7 @@ def run_retrain(config: RetrainConfig, out_dir=None, log=None) -> dict:
                                  bank_motions=config.bank_motions)
         variants = [(f"anchors {round(100 * f)}%", f, shipped) for f in config.fractions]
         variants.append(("object canonical frame (local=False)", 1.0, replace(shipped, local=False)))
+        variants += [(f"input frames {t}", 1.0, replace(shipped, frames=t)) for t in config.frames if t != 1]
         rows, notes = {}, {}
         for label, fraction, field_config in variants:
             t0 = time.perf_counter()
@@ -107,7 +111,8 @@ def run_retrain(config: RetrainConfig, out_dir=None, log=None) -> dict:
             rows[label] = summary_row(res, "best")
             notes[label] = {"anchors": int(len(kept)), "of": int(len(np.unique(data.anchor_id))),
                             "motions": int(len(subset)), "train_s": round(trained, 1),
-                            "eval_s": round(time.perf_counter() - t0 - trained, 1), "local": field_config.local}
+                            "eval_s": round(time.perf_counter() - t0 - trained, 1), "local": field_config.local,
+                            "frames": field_config.frames}
             if log:
                 log(f"retrain {action} {label}: {notes[label]}")
         result["actions"][action] = {"rows": rows, "notes": notes, "scenes": len(scenes)}
@@ -127,8 +132,8 @@ def markdown(result: dict) -> str:
              f"bank of {cfg['bank_motions']} motions) with the shipped denoiser, from `{cfg['data']}_<action>`, and "
              f"evaluated on {cfg['scenes']} library scenes with {cfg['samples']} candidates (the shipped fields "
              "trained 3,000 steps: these rows compare the variants with each other, not with the shipped NIFTY). "
-             "Anchor subsets drawn with `numpy.random.default_rng(seed)`. The field's number of input frames "
-             "(1/5/10/15) is not run: the guidance reads the last pose only.", ""]
+             "Anchor subsets drawn with `numpy.random.default_rng(seed)`. \"input frames T\": the field reads the "
+             "last T poses of the motion (the paper's 1/5/10/15; T = 1 is the \"anchors 100%\" row).", ""]
     for action, res in result["actions"].items():
         lines += [f"{action}:", ""]
         rows = {f"{k} ({v['anchors']}/{v['of']} anchors, {v['motions']} motions)": res["rows"][k]

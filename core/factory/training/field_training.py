@@ -8,6 +8,10 @@
    (a turn about the vertical through its root, a shift on the floor, a small lift),
    and fits F(X') ~ Y - X' with the L1 loss (one-cycle learning rate).
 
+A multi-frame field (``FieldConfig.frames`` = T > 1, the paper's ablation) gets X as the
+last T frames of the prediction, (T, 23, 3), moved by the same rigid transform; its
+target is still the offset of the last frame.
+
 The non-parametric ablation needs no training: its anchors are the Y poses.
 """
 
@@ -27,7 +31,8 @@ from core.diffusion.denoiser import Denoiser
 from core.diffusion.schedule import NoiseSchedule
 from core.factory.training.loop import DistInfo, TrainConfig, init_distributed, run_training, training_device
 from core.field.model import FieldConfig, InteractionField, NearestAnchorField
-from core.field.pose import POSE_POINTS, ROOT_POINT, simplified_last_pose, to_object_frame
+from core.field.pose import (POSE_POINTS, ROOT_POINT, last_pose, simplified_last_pose, simplified_pose_window,
+                             to_object_frame, window_to_object_frame)
 
 
 @dataclass(frozen=True)
@@ -52,8 +57,9 @@ class FieldTrainConfig:
 
 @dataclass(frozen=True)
 class FieldBank:
-    """invalid: (M, N, 3) X; valid: (M, N, 3) Y (N = 23 pose points + the field's
-    markers); rows: (M,) which motion (object)."""
+    """invalid: (M, N, 3) X, or for a multi-frame field the window (M, T, N, 3) ending in
+    it; valid: (M, N, 3) Y (N = 23 pose points + the field's markers); rows: (M,) which
+    motion (object)."""
 
     invalid: torch.Tensor
     valid: torch.Tensor
@@ -97,9 +103,11 @@ def bank_rows(n: int, count: int, seed: int) -> np.ndarray:
 
 @torch.no_grad()
 def build_bank(shard: InteractionShard, denoiser: Denoiser, levels: int, seed: int, batch: int = 64,
-               motions: int = 0, markers: int = 0, schedule: NoiseSchedule | None = None) -> FieldBank:
+               motions: int = 0, markers: int = 0, schedule: NoiseSchedule | None = None,
+               frames: int = 1) -> FieldBank:
     """Noise each motion (all, or a seeded sample of ``motions``) to ``levels`` random
-    steps, denoise once, keep the last poses (with ``markers`` body-surface markers).
+    steps, denoise once, keep the last poses (with ``markers`` body-surface markers; with
+    ``frames`` > 1 the windows of the last ``frames`` poses).
     ``schedule``: the denoiser's (``core.diffusion.weights.load_schedule``); default the
     cosine schedule over its ``num_train_steps``."""
     g = torch.Generator().manual_seed(seed)
@@ -117,15 +125,29 @@ def build_bank(shard: InteractionShard, denoiser: Denoiser, levels: int, seed: i
         x_t = schedule.add_noise(x0, torch.randn(x0.shape, generator=g), k)
         cond = conditions_from_shard(shard, r.numpy())
         states = denoiser.denormalize(denoiser(x_t, k, cond))
-        pose = simplified_last_pose(states, cond.offsets, shard.fps, markers)
-        invalid.append(to_object_frame(pose, cond.object_pose))
+        window = window_to_object_frame(simplified_pose_window(states, cond.offsets, shard.fps, markers, frames),
+                                        cond.object_pose)
+        invalid.append(window if frames > 1 else window[:, 0])
     return FieldBank(torch.cat(invalid), valid, rows)
 
 
 def random_rigid(pose: torch.Tensor, config: FieldTrainConfig, g: torch.Generator, near: bool = False) -> torch.Tensor:
     """(B, N, 3) -> (B, N, 3): turned about the vertical through the root (point 22),
     shifted; a share of the batch is left as it is. ``near``: the small ranges
-    (``near_turn`` ...), every pose moved."""
+    (``near_turn`` ...), every pose moved. A window (B, T, N, 3) moves as one, about its
+    last pose's root."""
+    if pose.ndim == 4:
+        b, t, n, _ = pose.shape
+        flat = pose.reshape(b, t * n, 3)
+        root = (t - 1) * n + ROOT_POINT
+        moved = _rigid(flat, flat[:, root:root + 1], config, g, near)
+        return moved.reshape(b, t, n, 3)
+    return _rigid(pose, pose[:, ROOT_POINT:ROOT_POINT + 1], config, g, near)
+
+
+def _rigid(pose: torch.Tensor, root: torch.Tensor, config: FieldTrainConfig, g: torch.Generator,
+           near: bool) -> torch.Tensor:
+    """(B, N, 3) points turned about the vertical through ``root`` (B, 1, 3) and shifted."""
     b = pose.shape[0]
     turn, across, lift, keep_share = ((config.near_turn, config.near_shift, config.near_lift, 0.0) if near else
                                       (config.max_turn, config.max_shift, config.max_lift, config.untransformed_share))
@@ -137,7 +159,7 @@ def random_rigid(pose: torch.Tensor, config: FieldTrainConfig, g: torch.Generato
     c, s = angle.cos(), angle.sin()
     rot = torch.zeros(b, 3, 3)
     rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = c, -s, s, c, 1.0
-    pivot = pose[:, ROOT_POINT:ROOT_POINT + 1].clone()
+    pivot = root.clone()
     pivot[..., 2] = 0
     return (pose - pivot) @ rot.transpose(1, 2) + pivot + shift[:, None]
 
@@ -156,9 +178,12 @@ def train_field(
     the outputs of ``denoiser`` (noised by its ``schedule``, see ``build_bank``)."""
     if field_config is None:
         return NearestAnchorField(distinct_poses(valid_poses(shard)))
+    if field_config.frames > 1 and config.near_share > 0:
+        raise ValueError("near_share moves the valid last pose, which has no window: "
+                         "a multi-frame field trains with near_share = 0")
     dist_info = dist_info or init_distributed()
     bank = build_bank(shard, denoiser, config.levels, config.train.seed, motions=config.bank_motions,
-                      markers=field_config.markers, schedule=schedule)
+                      markers=field_config.markers, schedule=schedule, frames=field_config.frames)
     torch.manual_seed(config.train.seed)
     field = InteractionField(field_config)
     # the field sees only its first points (config.points; local_points with local
@@ -177,13 +202,14 @@ def train_field(
         if config.near_share > 0:
             near = torch.rand(b, generator=g) < config.near_share
             x = torch.where(near[:, None, None], random_rigid(bank.valid[idx], config, g, near=True), x)
-        target = bank.valid[idx] - x
+        target = bank.valid[idx] - last_pose(x)
         points = table[object_of[bank.rows[idx]]]
         # a world scaled about the object's floor origin is still a valid interaction (a
         # taller person on a taller seat): it teaches the field to read the object's
         # size instead of memorising the few training seats
         scale = 1 + (torch.rand(b, 1, 1, generator=g) * 2 - 1) * config.max_scale
-        x, target, points = x * scale, target * scale, points * scale
+        x = x * (scale[:, None] if x.ndim == 4 else scale)
+        target, points = target * scale, points * scale
         x, target, points = x[part], target[part], points[part]
         return model(x.to(dev), target.to(dev), points.to(dev))  # forward = the L1 loss (DDP-friendly)
 
@@ -196,8 +222,8 @@ def field_errors(field, bank: FieldBank, shard: InteractionShard) -> dict[str, f
     points = torch.from_numpy(shard.object_points[shard.object_index[bank.rows.numpy()]]).float()
     with torch.no_grad():
         pred = field.predict(bank.invalid, points)
+    gap = bank.valid - last_pose(bank.invalid)
     if pred.ndim == 1:
-        err = (pred - (bank.valid - bank.invalid).flatten(1).norm(dim=-1)).abs().mean()
+        err = (pred - gap.flatten(1).norm(dim=-1)).abs().mean()
         return {"distance_l1": float(err)}
-    return {"before_m": float((bank.valid - bank.invalid).norm(dim=-1).mean()),
-            "after_m": float((bank.valid - bank.invalid - pred).norm(dim=-1).mean())}
+    return {"before_m": float(gap.norm(dim=-1).mean()), "after_m": float((gap - pred).norm(dim=-1).mean())}
