@@ -26,6 +26,8 @@ Columns (per action; means over the motions unless said):
   seat_cm   sit: the pelvis joint's height over the seat top in the last frame (median,
             [5th, 95th]); real seated CMU anchors over their fitted seats beside it
   front     % of scenes whose chosen front is the object's true one (kinds with a front)
+  hands     lift: % of motions whose last frame has both wrist bones within 5 cm of the
+            object, on opposite sides or on a handle (``core.factory.metrics.hands``)
 
 ``--cmu N``: N real clips each of walking, sitting down and picking up (../shared/mocap/cmu)
 sent through the same keying path onto the same character: the yardstick.
@@ -91,7 +93,7 @@ def _foot_vertex_sets(body):
 def _read_frames(bpy, rig, body, first, last):
     """(F, V, 3) evaluated body vertices and {bone: (F, 3)} heads, world."""
     scene = bpy.context.scene
-    verts, heads = [], {b: [] for b in ("pelvis", "right_foot", "left_foot")}
+    verts, heads = [], {b: [] for b in ("pelvis", "right_foot", "left_foot", "left_wrist", "right_wrist")}
     for f in range(first, last + 1):
         scene.frame_set(f)
         dg = bpy.context.evaluated_depsgraph_get()
@@ -144,6 +146,16 @@ def _contact(verts, vertices, faces, fps, action):
     if d2o <= 0.02:
         depth = max(float(max(0.0, -q.signed_distance(verts[f]).min())) for f in approach)
     return {"d2o_m": d2o, "reached": d2o <= 0.02, "approach_depth_m": depth}
+
+
+def _both_hands(heads, vertices, faces) -> bool:
+    """The keyed wrists of the last frame against the object (the evaluation's rule)."""
+    from core.factory.metrics.hands import WRISTS, both_hands_on
+    from core.factory.metrics.object_geometry import object_geometry
+
+    joints = np.zeros((22, 3))
+    joints[list(WRISTS)] = heads["left_wrist"][-1], heads["right_wrist"][-1]
+    return both_hands_on(joints, object_geometry(np.asarray(vertices, np.float64), np.asarray(faces)))
 
 
 def _generalisation_scenes(action, count, seed, start_state, offsets):
@@ -217,6 +229,8 @@ def run_scenes(bpy, action, scenes, fps, cleanup, log):
         size = scene.vertices.max(0) - scene.vertices.min(0)
         either = size[0] > 1.4 * size[1]  # elongated along x: either long side is its front
         row["front_right"] = bool((abs(front[1]) if either else front[1]) > math.cos(math.radians(10)))
+        if action == "lift":
+            row["both_hands"] = _both_hands(heads, scene.vertices, scene.faces)
         seat = _seat_height(scene) if action == "sit" else None
         if seat is not None:
             row["pelvis_over_seat_m"] = float(heads["pelvis"][-1, 2] - seat)
@@ -276,6 +290,9 @@ def summarize(rows):
         fronted = [r for r in rows if r["kind"] in FRONT_KINDS]
         s["pct_front_right"] = 100.0 * np.mean([r["front_right"] for r in fronted]) if fronted else None
         s["seconds"] = float(np.mean([r["seconds"] for r in rows]))
+    hands = [r["both_hands"] for r in rows if "both_hands" in r]
+    if hands:
+        s["pct_both_hands"] = 100.0 * float(np.mean(hands))
     seats = [r["pelvis_over_seat_m"] for r in rows if "pelvis_over_seat_m" in r]
     if seats:
         s["pelvis_over_seat_cm"] = [round(100 * float(np.percentile(seats, q)), 1) for q in (5, 50, 95)]
@@ -363,10 +380,10 @@ def main(argv=None) -> int:
     print(json.dumps({k: ({a: v["summary"] for a, v in report[k].items()} if k in ("scenes", "cmu") else report[k])
                       for k in report}, indent=1))
     for action, v in report["scenes"].items():
-        print(f"per kind, {action}: kind n d2o<=2cm pen<=2cm pelvis_over_seat_cm(p5/50/95) below1cm")
+        print(f"per kind, {action}: kind n d2o<=2cm pen<=2cm pelvis_over_seat_cm(p5/50/95) below1cm both_hands")
         for kind, s in v["per_kind"].items():
             print(f"  {kind:24s} {s['n']:3d} {s['pct_d2o_2cm']:6.1f} {s['pct_pen_2cm'] if s['pct_pen_2cm'] is not None else float('nan'):6.1f} "
-                  f"{s.get('pelvis_over_seat_cm', '-')} {s['pct_below_1cm']:5.1f}")
+                  f"{s.get('pelvis_over_seat_cm', '-')} {s['pct_below_1cm']:5.1f} {s.get('pct_both_hands', '-')}")
     if args.json:
         args.json.write_text(json.dumps(report, indent=1))
     import os

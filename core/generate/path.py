@@ -1,6 +1,6 @@
 """THE generation path: request -> conditions -> the one sampler (classifier-free
 guidance, guidance) -> recovery, world frame, smoothed in time (``smooth.py``) -> ranking
-(the sampler's, plus the approach's collisions: ``collision.py``) -> finishing (``finish.py``: the soles on the
+(the sampler's, plus the approach's collisions: ``collision.py``, jumps: ``jumps.py``, a lift's hands: ``hands.py``) -> finishing (``finish.py``: the soles on the
 floor, planted feet held, a sit put on its seat), each candidate when it is first read
 (``FinishedOnAccess``: the best one is what callers key or score; the rest cost nothing
 until asked for). The Blender add-on, the batch
@@ -28,6 +28,7 @@ from core.diffusion.sampler import SamplerStep, run_to_end, sample_guided_steps
 from core.diffusion.schedule import SamplingPlan
 from core.generate.collision import collision_penalty
 from core.generate.finish import finish_motion
+from core.generate.hands import hands_penalty
 from core.generate.jumps import jump_penalty
 from core.generate.limits import check_request
 from core.generate.models import InteractionModels, load_models
@@ -98,10 +99,13 @@ def generate_interaction_steps(
     motions = smooth_motions((scene.world_from_person.apply_motion(m)
                               for m in motions_from_states(result.states, scene.skeleton)), smoothing)
     # ranked by the approach too: a candidate that walks through the object loses (collision.py)
-    # and by their fastest moment: a candidate that jumps loses (jumps.py)
+    # and by their fastest moment: a candidate that jumps loses (jumps.py); a lift by its
+    # hands: both on the object, from opposite sides (hands.py)
     scores = (result.scores.numpy().astype(np.float64)
               + collision_penalty(motions, request.vertices, request.faces, settings.collision_weight)
-              + jump_penalty(motions, settings.jump_weight, settings.jump_speed))
+              + jump_penalty(motions, settings.jump_weight, settings.jump_speed)
+              + hands_penalty(motions, request.vertices, request.faces, request.action, settings.hands_weight,
+                              settings.hands_tolerance))
     if request.finish_feet:
         def finish(m: Motion) -> Motion:
             return finish_motion(m, request.action, request.vertices, request.faces, settings.settle_seat).motion

@@ -32,6 +32,9 @@ class GenerationSettings:
     jump_speed: float = 2.4         # ranking: ... m/s of the joints' mean (8 cm per frame at 30 fps)
     smooth_s: float = 0.05          # the candidates smoothed in time, Gaussian sigma in s (core.generate.smooth; 0 = off)
     collision_weight: float = 1000.0  # ranking: penalty per m^2 of object inside the body on the approach (core.generate.collision)
+    hands_weight: float = 0.0       # ranking, lift: penalty per m^2 of a wrist's gap to the object beyond
+                                    # hands_tolerance, and for wrists on one side (core.generate.hands)
+    hands_tolerance: float = 0.03   # ranking, lift: a wrist this close (m) to the object's surface holds it
     guidance_max_step: int = 1000   # guide only at training steps k <= this (the late, fine steps; 1000: every step)
     field_gradient: str = "exact"   # "exact": a field backward per guidance iteration; "offset": one field pass
                                     # per sampler step, its offset held as the target (core.guidance.config)
@@ -95,7 +98,8 @@ class GenerationSettings:
         ranges = {"steps": (1, MAX_STEPS), "guidance": GUIDANCE_RANGE, "cfg": CFG_RANGE, "guidance_iterations": (0, 100),
                   "start_distance": (0.0, 5.0), "anchor_weight": (0.0, math.inf), "contact_weight": (0.0, math.inf),
                   "contact_tolerance": (0.0, 1.0), "smooth_s": (0.0, 0.5),
-                  "jump_weight": (0.0, math.inf), "jump_speed": (0.1, 100.0)}
+                  "jump_weight": (0.0, math.inf), "jump_speed": (0.1, 100.0),
+                  "hands_weight": (0.0, math.inf), "hands_tolerance": (0.0, 1.0)}
         for name, (lo, hi) in ranges.items():
             if not lo <= out[name] <= hi:
                 raise WeightsError(f"{where}: {name} must be between {lo} and {hi}, got {out[name]}")

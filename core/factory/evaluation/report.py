@@ -224,7 +224,8 @@ def write_report(results: dict, out: str | Path, command: str) -> Path:
              f"{cfg['scenes']} library scenes per action (the paper: 500; `--scenes` sets it), seed {cfg['seed']}, "
              f"NIFTY with {cfg['samples']} candidates, every motion through the generation path the add-on runs "
              "(`core/generate/path.py`) and finished as the add-on keys it; Cond. VAE and Cond. MDM one sample each.",
-             "Regenerate: `python -m core benchmark` (all of it: 500 scenes per action); this file: "
+             "Regenerate all of it (500 scenes per action and the ablations that need retraining): "
+             "`python -m core benchmark --retrain --retrain-data DIR`; this file: "
              f"`{command}`.", ""]
     order = [a for a in cfg["actions"] if a in results["actions"]]  # (results.json sorts its keys)
     for action in order:
