@@ -279,7 +279,7 @@ def _fade(n: int) -> np.ndarray:
     """(n,) weights falling linearly from nearly 1 to nearly 0 (never reaching either)."""
     return 1.0 - np.arange(1, n + 1) / (n + 1)
 
-def _ease(u: np.ndarray) -> np.ndarray:
+def smootherstep(u: np.ndarray) -> np.ndarray:
     """smootherstep: 0 -> 1 with zero slope and curvature at both ends."""
     u = np.clip(u, 0.0, 1.0)
     return u * u * u * (u * (6.0 * u - 15.0) + 10.0)
@@ -311,7 +311,7 @@ def _lift_swing(shift: np.ndarray, soles: np.ndarray, xy: np.ndarray, lift_off: 
     shift[:, 2] += np.maximum(0.0, floor - (soles + shift[:, 2]))
     path = np.concatenate([lift_off[None], xy + shift[:, :2], touch_down[None]])
     total = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=-1)))
-    progress = _ease((t - 1.0 / 6.0) / (2.0 / 3.0))
+    progress = smootherstep((t - 1.0 / 6.0) / (2.0 / 3.0))
     shift[:, :2] = _arc_points(path, total * progress) - xy
 
 
@@ -383,7 +383,7 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np
         _plane_frame(ankle - knee, old_normal), -1, -2)
     return new_knee, new_ankle, r_thigh, r_shin
 
-def _local_from_world(world_rot: np.ndarray) -> np.ndarray:
+def local_from_world(world_rot: np.ndarray) -> np.ndarray:
     """(F, 22, 3, 3) world rotations -> local (parent^T world)."""
     local = world_rot.copy()
     for j in range(1, 22):
@@ -447,7 +447,7 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
         world_rot[f, knee] = r_shin @ world_rot[f, knee]
         # world_rot[f, ankle] stays: the foot keeps its orientation
     if changed:
-        new_local = _local_from_world(world_rot)
+        new_local = local_from_world(world_rot)
         legs = [j for leg in LEGS for j in leg[:3]]
         local[:, legs] = new_local[:, legs]
     after = sole_heights(local, root, soles)

@@ -2,7 +2,8 @@
 ``smooth.py``): where the action is a sit, the buttocks put on the
 seat's top surface read from the mesh (``seat.py``, ``GenerationSettings.settle_seat``, on
 by default), then the feet (``feet.py``: soles on the floor, planted feet held and the
-swing foot lifted, by leg IK). The path runs it on the candidates as they are read; the
+swing foot lifted, by leg IK); a lift's reaching wrists then land on the object
+(``grasp.py``, by arm IK). The path runs it on the candidates as they are read; the
 add-on runs it on the candidate it keys (Clean Up Feet).
 
 Seat settling was measured off on 2026-12-16 (it then over-lifted: the body it measured
@@ -14,7 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from dataclasses import replace
+
 from core.generate.feet import FinishedFeet, finish_feet, sole_depth  # noqa: F401  (sole_depth: the add-on's keying)
+from core.generate.grasp import finish_grasp
 from core.generate.seat import seat_lift
 from core.motion.motion import Motion
 
@@ -22,6 +26,9 @@ from core.motion.motion import Motion
 def finish_motion(motion: Motion, action: str, vertices: np.ndarray, faces: np.ndarray,
                   settle_seat: bool = True) -> FinishedFeet:
     """motion: world frame (any frame rate); vertices (V, 3) world, faces (T, 3): the object."""
-    if action != "sit" or not settle_seat:
+    if action == "lift":
+        feet = finish_feet(motion)
+        return replace(feet, motion=finish_grasp(feet.motion, vertices, faces))
+    if not settle_seat:
         return finish_feet(motion)
     return finish_feet(motion, pelvis_lift=seat_lift(motion, vertices, faces))

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from core.generate.feet import KNEE_FORWARD, LEGS, _fade, _local_from_world, spans, two_bone_ik
+from core.generate.feet import KNEE_FORWARD, LEGS, _fade, local_from_world, spans, two_bone_ik
 from core.motion.motion import Motion
 from core.rotations import quat_from_matrix
 from core.skeleton import forward_kinematics
@@ -90,4 +90,4 @@ def hold_feet_on(motion: Motion, offsets: np.ndarray, root: np.ndarray,
         world[f, knee] = r_shin @ world[f, knee]
     if not contacts.any():
         return motion, contacts
-    return Motion(quat_from_matrix(_local_from_world(world)), motion.root_translation, motion.skeleton, fps), contacts
+    return Motion(quat_from_matrix(local_from_world(world)), motion.root_translation, motion.skeleton, fps), contacts

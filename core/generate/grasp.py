@@ -1,0 +1,87 @@
+"""Finishing a lift's hands: wrists that reach for the object end on it.
+
+A lift ends at the grasp. The generated hands often stop short of the object: on 60
+library lifts (2026-12-18, the shipped weights, ranked by their hands: ``hands.py``) the
+kept motion had both wrists within 5 cm of the object in 70%, and the misses hold a hand
+6-13 cm off it. So the finishing moves each wrist that ends within ``reach_m`` of the
+object's surface (and farther than ``gap_m``) onto it: in the last frame to the nearest
+surface point pushed back out by ``gap_m`` (the wrist joint stands a few cm behind the
+palm), the correction faded in over the last ``fade_s`` with a smootherstep, so the hand
+keeps the path it took and lands where it was going. Each arm follows by two-bone IK
+(shoulder fixed, the elbow kept in its bending plane, the hand keeping its orientation,
+as the legs in ``feet.py``). A wrist farther than ``reach_m`` was not reaching for the
+object and stays where it is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.spatial
+
+from core.generate.feet import local_from_world, smootherstep, two_bone_ik
+from core.motion.motion import Motion
+from core.objects.point_cloud import sample_surface_points
+from core.rotations import quat_from_matrix
+from core.skeleton import JOINT_INDEX
+
+ARMS = tuple(tuple(JOINT_INDEX[f"{side}_{j}"] for j in ("shoulder", "elbow", "wrist")) for side in ("left", "right"))
+ELBOW_BACK = np.array([0.0, -1.0, 0.0])  # our T-pose faces +Y: an elbow bends out behind the arm
+POINTS = 4000
+
+
+@dataclass(frozen=True)
+class GraspConfig:
+    """reach_m: a wrist within this of the surface in the last frame is reaching for it;
+    gap_m: where it ends (m off the surface); fade_s: the correction fades in over this."""
+
+    reach_m: float = 0.20
+    gap_m: float = 0.03
+    fade_s: float = 0.6
+
+
+def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = GraspConfig()) -> np.ndarray:
+    """(2, 3) last-frame wrists, (P, 3) surface samples -> (2, 3) where each wrist should
+    end (NaN: it stays)."""
+    tree = scipy.spatial.cKDTree(points)
+    dist, idx = tree.query(wrists)
+    out = np.full((2, 3), np.nan)
+    for k in range(2):
+        if config.gap_m < dist[k] <= config.reach_m:
+            nearest = points[idx[k]]
+            out[k] = nearest + config.gap_m * (wrists[k] - nearest) / dist[k]
+    return out
+
+
+def finish_grasp(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
+                 config: GraspConfig = GraspConfig()) -> Motion:
+    """The motion (world frame) with its wrists on the object at the end (module
+    docstring); the motion itself where no wrist reaches for it."""
+    if motion.num_frames < 2 or len(faces) == 0:
+        return motion
+    points = np.asarray(sample_surface_points(np.asarray(vertices, np.float64), np.asarray(faces), POINTS, seed=0),
+                        np.float64)
+    joints, world_rot = motion.forward_kinematics()
+    targets = wrist_targets(joints[-1, [a[2] for a in ARMS]], points, config)
+    if np.isnan(targets).all():
+        return motion
+    frames = motion.num_frames
+    n = max(2, min(frames, int(round(config.fade_s * motion.fps)) + 1))
+    f = np.arange(frames - n, frames)
+    weight = smootherstep(np.linspace(0.0, 1.0, n))[:, None]                 # 0 .. 1 over the fade
+    world_rot = world_rot.copy()
+    for k, (shoulder, elbow, wrist) in enumerate(ARMS):
+        if np.isnan(targets[k]).any():
+            continue
+        goal = joints[f, wrist] + weight * (targets[k] - joints[-1, wrist])
+        hint = np.einsum("fij,j->fi", world_rot[f, shoulder], ELBOW_BACK)   # (a straight arm only)
+        _, _, r_upper, r_lower = two_bone_ik(joints[f, shoulder], joints[f, elbow], joints[f, wrist], goal, hint)
+        world_rot[f, shoulder] = r_upper @ world_rot[f, shoulder]
+        world_rot[f, elbow] = r_lower @ world_rot[f, elbow]
+        # world_rot[f, wrist] stays: the hand keeps its orientation
+    local = motion.rotation_matrices()
+    new_local = local_from_world(world_rot)
+    arms = [j for arm in ARMS for j in arm]
+    local[:, arms] = new_local[:, arms]
+    return Motion(quat_from_matrix(local), motion.root_translation.copy(), motion.skeleton, motion.fps)

@@ -1,0 +1,74 @@
+"""Finishing a lift's hands (``core.generate.grasp``): reaching wrists land on the object."""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from core.generate.grasp import ARMS, GraspConfig, finish_grasp, wrist_targets
+from core.motion.motion import Motion
+from core.skeleton import Skeleton
+
+
+def reaching(frames: int = 40) -> Motion:
+    """The rest pose with the elbows bent 90 degrees about the vertical, walking forward
+    1 cm a frame."""
+    rot = np.zeros((frames, 22, 4))
+    rot[..., 0] = 1.0
+    for _, elbow, _ in ARMS:
+        rot[:, elbow] = [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]
+    root = np.stack([np.zeros(frames), 0.01 * np.arange(frames), np.full(frames, 0.95)], axis=1)
+    return Motion(rot, root, Skeleton.template())
+
+
+def wrists(motion: Motion) -> np.ndarray:
+    return motion.joints()[:, [arm[2] for arm in ARMS]]
+
+
+def box_beyond_right_wrist(motion: Motion, gap: float) -> trimesh.Trimesh:
+    """A 30 cm cube whose near face lies ``gap`` past the right wrist in the last frame,
+    along the line from the shoulder through the wrist (within the arm's reach)."""
+    shoulder, _, wrist = ARMS[1]
+    joints = motion.joints()[-1]
+    away = (joints[wrist] - joints[shoulder]) / np.linalg.norm(joints[wrist] - joints[shoulder])
+    mesh = trimesh.creation.box(extents=(0.3, 0.3, 0.3))
+    # turned so a face looks back at the wrist
+    turn = trimesh.geometry.align_vectors([1.0, 0.0, 0.0], away)
+    mesh.apply_transform(turn)
+    mesh.apply_translation(joints[wrist] + (gap + 0.15) * away)
+    return mesh
+
+
+def test_a_wrist_10_cm_off_the_box_lands_3_cm_off_it_and_the_rest_stays():
+    motion = reaching()
+    mesh = box_beyond_right_wrist(motion, 0.10)
+    out = finish_grasp(motion, mesh.vertices, mesh.faces)
+    before, after = wrists(motion), wrists(out)
+    gap = np.abs(trimesh.proximity.signed_distance(mesh, after[-1:, 1]))[0]
+    assert abs(gap - 0.03) < 0.01
+    np.testing.assert_allclose(after[:, 0], before[:, 0], atol=1e-9)        # the left arm does not reach
+    n = int(round(GraspConfig().fade_s * motion.fps)) + 1
+    np.testing.assert_allclose(after[:-n], before[:-n], atol=1e-9)           # before the fade: unchanged
+    np.testing.assert_allclose(out.root_translation, motion.root_translation)
+    step = np.linalg.norm(np.diff(after[:, 1] - before[:, 1], axis=0), axis=-1)
+    assert step.max() < 0.02                                                  # faded in, no snap
+    # only the arms' rotations change
+    changed = np.flatnonzero(np.abs(out.rotations - motion.rotations).max(axis=(0, 2)) > 1e-9)
+    assert set(changed) <= {j for arm in ARMS for j in arm}
+
+
+def test_wrists_far_from_the_object_or_on_it_are_left_alone():
+    motion = reaching()
+    far = box_beyond_right_wrist(motion, 0.40)
+    assert finish_grasp(motion, far.vertices, far.faces) is motion
+    touching = box_beyond_right_wrist(motion, 0.02)
+    assert finish_grasp(motion, touching.vertices, touching.faces) is motion
+    empty = finish_grasp(motion, np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64))
+    assert empty is motion
+
+
+def test_targets_are_the_nearest_surface_point_backed_off_by_the_gap():
+    points = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    got = wrist_targets(np.array([[0.0, 0.1, 0.0], [1.0, 0.5, 0.0]]), points)
+    np.testing.assert_allclose(got[0], [0.0, 0.03, 0.0], atol=1e-12)
+    assert np.isnan(got[1]).all()                                            # 50 cm: not reaching
