@@ -26,6 +26,9 @@ Columns (per action; means over the motions unless said):
   seat_cm   sit: the pelvis joint's height over the seat top in the last frame (median,
             [5th, 95th]); real seated CMU anchors over their fitted seats beside it
   front     % of scenes whose chosen front is the object's true one (kinds with a front)
+  floating  % of motions with both soles more than 5 cm over the floor in some frame before
+            the last second (walking keeps a foot down; a body lifted onto a tall seat too
+            early floats)
   hands     lift: % of motions whose last frame has both wrist bones within 5 cm of the
             object, on opposite sides or on a handle (``core.factory.metrics.hands``)
 
@@ -46,6 +49,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 STILL_M_S = 0.15  # a foot this slow (3D) is standing
+FLOAT_M = 0.05    # both soles higher than this before the last second: the body floats
 FRONT_KINDS = {"chair", "armchair", "bench", "table", "box", "suitcase", "sofa", "tall_back_chair",
                "bar_stool_with_back", "garden_bench_with_back", "deep_armchair", "wide_crate", "flat_parcel"}
 
@@ -131,7 +135,9 @@ def _floor_and_feet(verts, heads, feet, fps):
     step = np.linalg.norm(np.diff(toe[:, :2], axis=0), axis=-1)
     h = 0.5 * (soles[1:, 1] + soles[:-1, 1])
     sole_skate = 100.0 * float(np.mean(skate_weights(h) * step)) * (fps / 30.0) if len(step) else 0.0
-    return {"below_1cm": bool((lowest < -0.01).any()), "lowest_m": float(lowest.min()),
+    approach = soles[: max(0, len(soles) - int(round(fps)))]
+    floating = bool((approach.min(1) > FLOAT_M).any()) if len(approach) else False
+    return {"below_1cm": bool((lowest < -0.01).any()), "lowest_m": float(lowest.min()), "floating": floating,
             "planted_sole_m": float(np.percentile(planted, 95)) if planted else 0.0,
             "skate": float(foot_skating(joints, fps)), "sole_skate": sole_skate}
 
@@ -279,6 +285,7 @@ def summarize(rows):
         return {}
     s = {"n": len(rows),
          "pct_below_1cm": 100.0 * np.mean([r["below_1cm"] for r in rows]),
+         "pct_floating": 100.0 * np.mean([r.get("floating", False) for r in rows]),
          "lowest_cm": 100.0 * min(r["lowest_m"] for r in rows),
          "planted_sole_cm_p95": 100.0 * float(np.percentile([r["planted_sole_m"] for r in rows], 95)),
          "skate": float(np.mean([r["skate"] for r in rows])),
@@ -380,10 +387,11 @@ def main(argv=None) -> int:
     print(json.dumps({k: ({a: v["summary"] for a, v in report[k].items()} if k in ("scenes", "cmu") else report[k])
                       for k in report}, indent=1))
     for action, v in report["scenes"].items():
-        print(f"per kind, {action}: kind n d2o<=2cm pen<=2cm pelvis_over_seat_cm(p5/50/95) below1cm both_hands")
+        print(f"per kind, {action}: kind n d2o<=2cm pen<=2cm pelvis_over_seat_cm(p5/50/95) below1cm both_hands floating")
         for kind, s in v["per_kind"].items():
             print(f"  {kind:24s} {s['n']:3d} {s['pct_d2o_2cm']:6.1f} {s['pct_pen_2cm'] if s['pct_pen_2cm'] is not None else float('nan'):6.1f} "
-                  f"{s.get('pelvis_over_seat_cm', '-')} {s['pct_below_1cm']:5.1f} {s.get('pct_both_hands', '-')}")
+                  f"{s.get('pelvis_over_seat_cm', '-')} {s['pct_below_1cm']:5.1f} {s.get('pct_both_hands', '-')} "
+                  f"{s['pct_floating']:5.1f}")
     if args.json:
         args.json.write_text(json.dumps(report, indent=1))
     import os
