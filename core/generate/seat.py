@@ -19,7 +19,11 @@ This pass reads the seat from the mesh, not from the model:
 * **When**: from the sit's onset (the last frame the pelvis is within ``ONSET_DROP_M`` of
   its first height) to the end, the last frame's lift eased in (smoothstep), and in no
   frame of that window less than that frame's own depth into the seat (the body never
-  goes through the seat on its way down).
+  goes through the seat on its way down). A lift onto a seat taller than the model sat
+  at eases each frame towards the final pelvis height by what that frame lacks of it,
+  and no frame is lifted over the motion's highest or final pelvis height: on a 77 cm
+  table (2026-12-18) the whole final lift eased in over the approach had put a standing
+  pelvis 1.09 m up, both feet off the floor, 30 frames before it sat.
 * **The legs**: the feet's pass (``feet.py``) then keeps the planted feet on the floor
   by leg IK; on a seat too tall for the legs they reach as far as they can (a bar
   stool's sitter with straight legs).
@@ -49,6 +53,7 @@ ONSET_DROP_M = 0.03   # the sit starts when the pelvis leaves its first height b
 UP = 0.7              # a face whose normal's z is over this faces up
 TOP_POINTS = 6000
 SMOOTH_FRAMES = 5
+MAX_RISE_M = 0.02     # the pelvis is never lifted more than this over the motion's highest or final height
 NEIGHBOURS = 64       # up-facing samples looked at per point (the nearest; within 2 mm of all of them, measured)
 
 
@@ -136,10 +141,23 @@ def seat_lift(motion: Motion, vertices: np.ndarray, faces: np.ndarray) -> np.nda
     if not np.isfinite(final):
         return lift
     t = (window - onset) / max(1, frames - 1 - onset)
-    eased = final * t * t * (3 - 2 * t)
+    ease = t * t * (3 - 2 * t)
+    pelvis = motion.root_translation[window, 2]
+    if final > 0:
+        # raised onto a seat taller than the model sat at: each frame eases towards the
+        # final height by what it lacks of it, so the pelvis ends there and is never
+        # lifted over it (a walk that crouches a little before it sits does not float)
+        end_height = pelvis[-1] + final
+        eased = np.maximum(0.0, end_height - pelvis) * ease
+    else:
+        eased = final * ease
     # never through the seat on the way down: a frame sunk deeper than the ramp is lifted
-    # by its own depth (then smoothed over ``SMOOTH_FRAMES``, the last frame kept)
+    # by its own depth (then smoothed over ``SMOOTH_FRAMES``, the last frame kept) ...
     need = np.where(np.isfinite(depth) & (depth > 0), np.maximum(eased, depth), eased)
+    # ... but no higher than the motion stood or ends (``MAX_RISE_M`` over that): a body
+    # walking past under a table's top is not lifted through it
+    ceiling = max(float(motion.root_translation[:, 2].max()), float(pelvis[-1] + final)) + MAX_RISE_M
+    need = np.minimum(need, np.maximum(ceiling - pelvis, 0.0))
     pad = SMOOTH_FRAMES // 2
     smooth = np.convolve(np.pad(need, pad, mode="edge"), np.ones(SMOOTH_FRAMES) / SMOOTH_FRAMES, mode="valid")
     smooth = np.maximum(smooth, need * (need > 0))   # smoothing must not sink it again

@@ -151,6 +151,29 @@ def test_a_body_through_a_tall_seat_is_lifted_on_top_of_it():
     # buttocks' vertices ride on the thighs (5.5 mm here)
     assert abs(_buttocks_over_seat(out, tops)) < 0.008
     assert out.root_translation[-1, 2] - m.root_translation[-1, 2] > 0.15
+    # never lifted over the height it stood at or ends at (a walk that crouches before it
+    # sits must not float: the whole lift eased in over the approach once put a standing
+    # pelvis 1.09 m up on a 77 cm table)
+    ceiling = max(m.root_translation[:, 2].max(), out.root_translation[-1, 2]) + 0.02 + 1e-6
+    assert out.root_translation[:, 2].max() <= ceiling
+
+
+def test_a_sit_on_a_table_is_raised_onto_it_without_floating():
+    """A walk whose pelvis sinks a little long before it sits (a crouching approach), onto
+    a 77 cm table top: the pelvis ends on the top and never goes over the final height;
+    each frame is raised by what it lacks of that height, eased in."""
+    from core.generate.seat import seat_lift
+
+    obj = make_object("table", 0)
+    v = np.asarray(obj.vertices) + [0.4, 2.2, 0.0]
+    m = finish_motion(generated("sit"), "sit", v, obj.faces, settle_seat=False).motion
+    f = m.num_frames
+    crouch = np.clip((np.arange(f) - 10) / 20.0, 0.0, 1.0) * 0.05       # 5 cm lower from frame 30 on
+    walked = Motion(m.rotations, m.root_translation - crouch[:, None] * [0.0, 0.0, 1.0], m.skeleton, m.fps)
+    lift = seat_lift(walked, v, obj.faces)
+    out = walked.root_translation[:, 2] + lift
+    assert lift[-1] > 0.05                                # a seat taller than the model sat at
+    assert out.max() <= max(walked.root_translation[:, 2].max(), out[-1]) + 0.02 + 1e-9
 
 
 def test_nothing_above_the_legs_goes_under_the_floor():
