@@ -131,11 +131,16 @@ def apply_motion(context, obj, motion, action_name: str, frame_start: int, push_
     char = Character(char.obj, char.bone_map, char.rig, alignment, char.bone_lengths)
     # the character's bones are not the motion's: its legs bent so that a standing foot
     # of the motion stands on the character too (core.generate.hold)
-    motion, _ = core("hold").hold_feet_on(motion, character_offsets(char, motion), pelvis)
-    world_rot = motion.forward_kinematics()[1]
+    offsets = character_offsets(char, motion)
+    motion, _ = core("hold").hold_feet_on(motion, offsets, pelvis)
     rig_pos = rig_joint_positions(char, motion)
     lift = feet_height_correction(char, motion, positions, rig_pos) + sole_correction(char, motion)
     pelvis = pelvis + lift[:, None] * np.array([0.0, 0.0, 1.0])
+    if clean_up_feet and finishing is not None and finishing[0] == "lift":
+        # the character's arms are not the motion's either: its own wrists put on the
+        # object where they reach for it (core.generate.grasp, as keyed)
+        motion = core("grasp").finish_grasp(motion, finishing[1], finishing[2], offsets=offsets, root=pelvis)
+    world_rot = motion.forward_kinematics()[1]
     bases, location = pose_bases(char.rig, alignment, world_rot, pelvis)
     action, kept = key_action(obj, char.rig, bases, location, frame_start, action_name, push_to_nla,
                               getattr(char.bone_map, "properties", None))

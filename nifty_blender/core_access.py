@@ -28,6 +28,7 @@ CORE_MODULES: dict[str, str] = {
     "limits": "generate.limits",         # the sampling settings' ranges (check_settings)
     "finish": "generate.finish",         # Clean Up Feet: soles on the floor, planted feet held
     "hold": "generate.hold",             # standing feet held on the character's own bones
+    "grasp": "generate.grasp",           # a lift's reaching wrists put on the object, on the character's bones
     "resample": "motion.resample",       # a Motion at the scene's frame rate
     "retime": "motion.retime",           # a Motion made to last the Duration (the approach stretched)
     "body": "body",                      # the default character's skinned body

@@ -19,12 +19,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.spatial
+import torch
 
 from core.generate.feet import local_from_world, smootherstep, two_bone_ik
 from core.motion.motion import Motion
 from core.objects.point_cloud import sample_surface_points
 from core.rotations import quat_from_matrix
-from core.skeleton import JOINT_INDEX
+from core.skeleton import JOINT_INDEX, forward_kinematics
 
 ARMS = tuple(tuple(JOINT_INDEX[f"{side}_{j}"] for j in ("shoulder", "elbow", "wrist")) for side in ("left", "right"))
 ELBOW_BACK = np.array([0.0, -1.0, 0.0])  # our T-pose faces +Y: an elbow bends out behind the arm
@@ -54,15 +55,27 @@ def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = 
     return out
 
 
-def finish_grasp(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
-                 config: GraspConfig = GraspConfig()) -> Motion:
+def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray | None,
+                 config: GraspConfig = GraspConfig(), offsets: np.ndarray | None = None,
+                 root: np.ndarray | None = None) -> Motion:
     """The motion (world frame) with its wrists on the object at the end (module
-    docstring); the motion itself where no wrist reaches for it."""
-    if motion.num_frames < 2 or len(faces) == 0:
+    docstring); the motion itself where no wrist reaches for it (or no object is given).
+
+    ``offsets`` (22, 3) and ``root`` (F, 3): pose the rotations on another skeleton at
+    another root path (a character's own bones, as it is keyed: ``hold.py`` does the same
+    for the feet); default the motion's own."""
+    if motion.num_frames < 2 or vertices is None or faces is None or len(faces) == 0:
         return motion
     points = np.asarray(sample_surface_points(np.asarray(vertices, np.float64), np.asarray(faces), POINTS, seed=0),
                         np.float64)
-    joints, world_rot = motion.forward_kinematics()
+    if offsets is None and root is None:
+        joints, world_rot = motion.forward_kinematics()
+    else:
+        joints, world_rot = forward_kinematics(
+            torch.from_numpy(motion.rotation_matrices()),
+            torch.from_numpy(np.asarray(motion.root_translation if root is None else root, np.float64)),
+            np.asarray(motion.skeleton.offsets if offsets is None else offsets, np.float64))
+        joints, world_rot = joints.numpy(), world_rot.numpy()
     targets = wrist_targets(joints[-1, [a[2] for a in ARMS]], points, config)
     if np.isnan(targets).all():
         return motion

@@ -72,3 +72,23 @@ def test_targets_are_the_nearest_surface_point_backed_off_by_the_gap():
     got = wrist_targets(np.array([[0.0, 0.1, 0.0], [1.0, 0.5, 0.0]]), points)
     np.testing.assert_allclose(got[0], [0.0, 0.03, 0.0], atol=1e-12)
     assert np.isnan(got[1]).all()                                            # 50 cm: not reaching
+
+
+def test_on_another_skeleton_its_own_wrists_land():
+    """As keyed: the rotations posed on a character's bones (5% longer) at its own root."""
+    import torch
+
+    from core.skeleton import forward_kinematics
+
+    motion = reaching()
+    offsets = np.asarray(motion.skeleton.offsets) * 1.05
+    root = motion.root_translation + [0.0, 0.0, 0.04]
+    posed = Motion(motion.rotations, root, Skeleton(offsets))
+    mesh = box_beyond_right_wrist(posed, 0.10)
+    out = finish_grasp(motion, mesh.vertices, mesh.faces, offsets=offsets, root=root)
+    joints, _ = forward_kinematics(torch.from_numpy(out.rotation_matrices()), torch.from_numpy(root), offsets)
+    wrist = joints.numpy()[-1, ARMS[1][2]]
+    assert abs(abs(trimesh.proximity.signed_distance(mesh, wrist[None]))[0] - 0.03) < 0.01
+    # posed on the motion's own bones the same rotations miss the box by more
+    own = out.joints()[-1, ARMS[1][2]]
+    assert abs(trimesh.proximity.signed_distance(mesh, own[None]))[0] > 0.04
