@@ -276,9 +276,11 @@ def write_report(results: dict, out: str | Path, command: str) -> Path:
         lines += against_paper(action, results["actions"][action])
     lines += ["", DIFFERENCES]
     if results.get("retrain"):
+        from core.factory.evaluation.retrain import markdown as retrain_markdown
+
         lines += ["## Ablations that need retraining", "",
                   f"`{results.get('retrain_command', command)}` ({results['retrain'].get('seconds', 0) / 60:.1f} min):",
-                  "", results["retrain"].get("markdown", ""), ""]
+                  "", retrain_markdown(results["retrain"]), ""]
     else:
         lines += ["## Ablations that need retraining", "",
                   "Not run in this report (`python -m core benchmark --retrain` scripts them; see "

@@ -139,4 +139,24 @@ def markdown(result: dict) -> str:
         rows = {f"{k} ({v['anchors']}/{v['of']} anchors, {v['motions']} motions)": res["rows"][k]
                 for k, v in res["notes"].items()}
         lines += table(rows, MAIN_COLUMNS + (SOLE_SKATE_COLUMN,)) + [""]
+        lines += [reading(res), ""]
+    if result.get("note"):
+        lines += [result["note"], ""]
     return "\n".join(lines)
+
+
+READ_COLUMNS = (("%D2O <= 2 cm", "pct_d2o_within_2cm", 1), ("%pen <= 2 cm (paper's)", "pct_penetration_sum_within_2cm", 1),
+                ("skel. dist, sum (m)", "skeleton_distance_sum_m", 2), ("contact IoU", "contact_iou", 2))
+
+
+def reading(res: dict) -> str:
+    """One line per action: how far apart the variants are on the paper's claims, against
+    what one motion of the scenes weighs (a share's step)."""
+    parts = []
+    for label, key, digits in READ_COLUMNS:
+        values = [row.get(key) for row in res["rows"].values() if row.get(key) is not None]
+        if values:
+            parts.append(f"{label} {min(values):.{digits}f}-{max(values):.{digits}f}")
+    step = 100.0 / max(1, res.get("scenes", 1))
+    return (f"Across the variants: {'; '.join(parts)}. One motion is {step:.0f} points of a share here: "
+            "a difference of one step in a share is one motion.")
