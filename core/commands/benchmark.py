@@ -37,6 +37,9 @@ def add_parser(sub) -> None:
                    help="--retrain: a dataset folder per action, as DIR_<action> (e.g. runs/data -> runs/data_sit)")
     p.add_argument("--retrain-steps", type=int, default=300, help="--retrain: field training steps per variant")
     p.add_argument("--retrain-scenes", type=int, default=20, help="--retrain: scenes per variant")
+    p.add_argument("--retrain-variants", nargs="+", default=None, choices=("anchors", "local", "person", "frames"),
+                   help="--retrain: which groups of variants (default all: anchor subsets, without our "
+                        "nearest-surface features, the person's frame, the input frames)")
     p.add_argument("--threads", type=int, default=0)
     p.set_defaults(handler=_run)
 
@@ -74,9 +77,11 @@ def _run(args: argparse.Namespace) -> int:
 
         if args.retrain_data is None:
             raise InputError("--retrain needs --retrain-data DIR (DIR_sit, DIR_lift: datasets of `python -m core data`)")
+        variants = {} if args.retrain_variants is None else {"variants": tuple(args.retrain_variants)}
         results["retrain"] = run_retrain(RetrainConfig(actions=tuple(args.actions), data=str(args.retrain_data),
                                                        steps=args.retrain_steps, scenes=args.retrain_scenes,
-                                                       seed=args.seed, samples=args.samples, weights=config.weights),
+                                                       seed=args.seed, samples=args.samples, weights=config.weights,
+                                                       **variants),
                                          args.out, log)
     path = write_report(results, args.out, command.strip())
     print(f"{path}: {results['seconds'] / 60:.1f} min")

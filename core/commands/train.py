@@ -57,6 +57,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
                    help="field: body-surface markers added to the pose points (default 0: the paper's joints)")
     p.add_argument("--frames", type=int, default=1,
                    help="field: input frames, the last pose (default 1: the paper's field) or the last N poses")
+    p.add_argument("--frame", choices=("object", "person"), default="object",
+                   help="field: the frame it reads the pose in (default the object's canonical frame, the paper's)")
     p.add_argument("--local", action="store_true",
                    help="field: each pose point also sees the vector to its nearest object point")
     p.add_argument("--latent", type=int, default=64, help="cvae: latent size")
@@ -141,7 +143,7 @@ def _train(args: argparse.Namespace) -> int:
            if value is not None},
     )
     field = train_field(shard, denoiser, None if args.kind == "nearest_anchor" else FieldConfig(kind=args.kind, local=args.local, markers=args.markers,
-                                                                                               frames=args.frames),
+                                                                                               frames=args.frames, frame=args.frame),
                         config, args.out / name, dist_info=dist_info, schedule=load_schedule(args.denoiser))
     if dist_info.is_main:
         component = "nearest_anchor_field" if args.kind == "nearest_anchor" else "field"

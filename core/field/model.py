@@ -15,6 +15,11 @@ that is zero for a valid interaction pose; guidance descends its gradient.
   the last ``frames`` poses (B, frames, 23, 3), oldest first: each pose point's token
   gets its last position and its earlier positions relative to the last (its recent
   motion); the offset is still the last pose's.
+  With ``frame="person"`` (the paper's ablation of the field's frame) the pose and the
+  object's points are first moved into the person's own frame (origin on the floor
+  under the root, +y the way the hips face, z up) and the predicted offsets turned back:
+  the field then sees the object relative to the body instead of the body in the
+  object's canonical frame. The object token is then computed per pose.
 * ``DistanceField`` (ablation): the same network predicting one number, the distance
   ||Y - X|| to a valid pose; energy = distance^2.
 * ``NearestAnchorField`` (ablation, non-parametric): the offset to the nearest training
@@ -32,9 +37,10 @@ import torch
 from torch import nn
 
 from core.diffusion.denoiser import PointNet
-from core.field.pose import POSE_POINTS
+from core.field.pose import POSE_POINTS, ROOT_POINT
 
 FIELD_KINDS = ("offset", "distance", "nearest_anchor")
+FIELD_FRAMES = ("object", "person")
 
 
 @dataclass(frozen=True)
@@ -52,12 +58,15 @@ class FieldConfig:
     local_points: int = 1024      # object points that nearest vector is found among
     markers: int = 0              # body-surface markers after the 23 pose points (core.field.markers)
     frames: int = 1               # input frames: the last pose (the paper's field) or a window ending in it
+    frame: str = "object"         # "object": the object's canonical frame (the paper's); "person": the person's
 
     def __post_init__(self):
         if self.kind not in ("offset", "distance"):
             raise ValueError(f"a learned field's kind is 'offset' or 'distance', got {self.kind!r}")
         if self.frames < 1:
             raise ValueError(f"a field reads at least 1 input frame, got {self.frames}")
+        if self.frame not in FIELD_FRAMES:
+            raise ValueError(f"a field's frame is one of {FIELD_FRAMES}, got {self.frame!r}")
 
     def save(self, path: str | os.PathLike) -> None:
         with open(path, "w") as f:
@@ -94,6 +103,13 @@ class InteractionField(nn.Module):
                 object_token: torch.Tensor | None = None) -> torch.Tensor:
         """(B, 23 + markers, 3), or with ``frames`` > 1 the window (B, frames, 23 + markers, 3)
         -> offsets of the last pose (B, 23 + markers, 3) or distances (B,)."""
+        turn = None
+        if self.config.frame == "person":
+            origin, turn = person_frame(pose[:, -1] if pose.ndim == 4 else pose)
+            pose = (pose - (origin[:, None, None] if pose.ndim == 4 else origin[:, None])) @ (
+                turn[:, None] if pose.ndim == 4 else turn)
+            object_points = (object_points.to(pose.dtype) - origin[:, None]) @ turn
+            object_token = None                        # the object as this pose sees it
         if object_token is None:
             object_token = self.encode_object(object_points)
         features = self.pose_features(pose)
@@ -104,7 +120,8 @@ class InteractionField(nn.Module):
         tokens = torch.cat([object_token[:, None], self.pose_in(features)], dim=1) + self.embedding
         h = self.norm(self.encoder(tokens))
         if self.config.kind == "offset":
-            return self.out(h[:, 1:])
+            offsets = self.out(h[:, 1:])
+            return offsets if turn is None else offsets @ turn.transpose(1, 2)   # back to the object's frame
         return self.out(h[:, 0])[:, 0]
 
     def pose_features(self, pose: torch.Tensor) -> torch.Tensor:
@@ -137,6 +154,25 @@ class InteractionField(nn.Module):
         if self.config.kind == "offset":
             return (out - target).abs().mean()
         return (out - target.flatten(1).norm(dim=-1)).abs().mean()
+
+
+def person_frame(pose: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B, N, 3) a pose (the 23 pose points first) -> its own frame: origin (B, 3) on the
+    floor under the root, and R (B, 3, 3) whose columns are the person's rightward axis,
+    facing direction and up, in the pose's frame (points into it: (p - origin) @ R; our
+    rest pose faces +y with its right hip at +x). The heading is the hips' (right hip
+    minus left hip, turned a quarter about z)."""
+    from core.skeleton import JOINT_INDEX
+
+    root = pose[:, ROOT_POINT]
+    origin = torch.stack([root[:, 0], root[:, 1], torch.zeros_like(root[:, 0])], dim=-1)
+    across = pose[:, JOINT_INDEX["right_hip"]] - pose[:, JOINT_INDEX["left_hip"]]
+    across = torch.stack([across[:, 0], across[:, 1], torch.zeros_like(across[:, 0])], dim=-1)
+    across = across / across.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    up = torch.zeros_like(across)
+    up[:, 2] = 1.0
+    facing = torch.cross(up, across, dim=-1)
+    return origin, torch.stack([across, facing, up], dim=-1)
 
 
 def nearest_surface_vector(pose: torch.Tensor, object_points: torch.Tensor) -> torch.Tensor:

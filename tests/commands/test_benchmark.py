@@ -86,7 +86,7 @@ def test_benchmark_writes_every_table(weights, tmp_path):
                          "--retrain-steps", "2", "--retrain-scenes", "1", "--samples", "2", "--weights", str(weights),
                          "--out", str(out)]) == 0
     report = (out / "report.md").read_text()
-    assert "anchors 10%" in report and "object canonical frame" in report and "Table 1" in report
+    assert "anchors 10%" in report and "person's frame" in report and "Table 1" in report
 
 
 def test_anchor_subsets_are_seeded_nested_fractions():
@@ -109,7 +109,8 @@ def test_retrain_runs_every_variant(weights, tmp_path):
     res = run_retrain(RetrainConfig(actions=("sit",), data=str(tmp_path / "data"), steps=2, batch=4, bank_motions=4,
                                     scenes=1, samples=2, fractions=(0.5, 1.0), frames=(1, 3), weights=str(weights)))
     notes = res["actions"]["sit"]["notes"]
-    assert list(notes) == ["anchors 50%", "anchors 100%", "object canonical frame (local=False)", "input frames 3"]
+    assert list(notes) == ["anchors 50%", "anchors 100%", "no nearest-surface vectors (local=False)",
+                           "person's frame (frame=person)", "input frames 3"]
     assert notes["input frames 3"]["frames"] == 3 and notes["anchors 100%"]["frames"] == 1
     assert notes["anchors 50%"]["anchors"] == 2 and notes["anchors 100%"]["anchors"] == 4
     assert "anchors 50%" in res["markdown"]

@@ -199,3 +199,29 @@ def test_a_multi_frame_field_trains_and_guides():
     torch.testing.assert_close(g.local_objective(states, cond, prepared)(states), energy, atol=1e-4, rtol=1e-4)
     with pytest.raises(ValueError):
         train_field(shard, den, FieldConfig(d_model=32, layers=1, frames=5), FieldTrainConfig(near_share=0.5), log=None)
+
+
+def test_the_person_frame_faces_the_way_the_hips_do_and_the_field_is_turn_invariant():
+    from core.field.model import person_frame
+
+    shard = tiny_shard(n=2)
+    pose = simplified_last_pose(torch.from_numpy(shard.states).double(), torch.from_numpy(shard.offsets).double())
+    origin, turn = person_frame(pose)
+    torch.testing.assert_close(turn.transpose(1, 2) @ turn, torch.eye(3, dtype=turn.dtype).expand(2, 3, 3),
+                               atol=1e-9, rtol=0)
+    assert torch.allclose(origin[:, 2], torch.zeros(2, dtype=origin.dtype))
+    # a person-frame field predicts the same offset (turned with it) for the pose and its
+    # object turned together about the vertical
+    field = InteractionField(FieldConfig(d_model=32, layers=1, frame="person")).double()
+    pts = torch.randn(2, 50, 3, dtype=torch.float64)
+    angle = 0.7
+    c, s = math.cos(angle), math.sin(angle)
+    rz = torch.tensor([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=torch.float64)
+    a = field.predict(pose, pts)
+    b = field.predict(pose @ rz.T, pts @ rz.T)
+    torch.testing.assert_close(b, a @ rz.T, atol=1e-6, rtol=0)
+    # the object-frame field is not (it reads the body in the object's frame)
+    plain = InteractionField(FieldConfig(d_model=32, layers=1)).double()
+    assert not torch.allclose(plain.predict(pose @ rz.T, pts @ rz.T), plain.predict(pose, pts) @ rz.T, atol=1e-4)
+    with pytest.raises(ValueError):
+        FieldConfig(frame="world")

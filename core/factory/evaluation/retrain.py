@@ -4,10 +4,12 @@
   dataset's anchors (``numpy.random.default_rng(seed)``, at least one), the training
   motions grown from them, an interaction field trained on those with the shipped
   denoiser (the shipped field's config), NIFTY evaluated with it;
-* **the field's frame**: the same field trained on every anchor with the local-frame
-  features (``FieldConfig.local``: each pose point also sees the vector to its nearest
-  object point; the shipped fields use it) against the object's canonical frame alone
-  (``local=False``, the paper's field);
+* **the field's frame** (the paper's): the same field trained on every anchor in the
+  person's own frame (``FieldConfig.frame="person"``: the pose and the object moved into
+  the frame of the person's hips) against the object's canonical frame (the shipped);
+* **our nearest-surface features**: the same field without them (``local=False``; the
+  shipped fields use ``FieldConfig.local``: each pose point also sees the vector to its
+  nearest object point);
 * **the field's input frames** (the paper's 1 / 5 / 10 / 15): the field trained on every
   anchor reading the last T poses of the motion (``FieldConfig.frames``; the guidance
   gives it the window, ``core.guidance.FieldGuidance.pose``); T = 1 is the "anchors 100%"
@@ -28,6 +30,7 @@ import numpy as np
 
 ANCHOR_FRACTIONS = (0.10, 0.25, 0.50, 1.00)
 INPUT_FRAMES = (1, 5, 10, 15)
+VARIANTS = ("anchors", "local", "person", "frames")   # the groups of variants, in the report's order
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,7 @@ class RetrainConfig:
     seed: int = 0
     fractions: tuple = ANCHOR_FRACTIONS
     frames: tuple = INPUT_FRAMES      # the field's input frames (1 = the "anchors 100%" field)
+    variants: tuple = VARIANTS        # which groups to run
     weights: str | None = None
 
 
@@ -96,9 +100,16 @@ def run_retrain(config: RetrainConfig, out_dir=None, log=None) -> dict:
                                                    one_cycle=True, weight_decay=0.0, seed=config.seed,
                                                    checkpoint_every=max(config.steps, 1), log_every=100),
                                  bank_motions=config.bank_motions)
-        variants = [(f"anchors {round(100 * f)}%", f, shipped) for f in config.fractions]
-        variants.append(("object canonical frame (local=False)", 1.0, replace(shipped, local=False)))
-        variants += [(f"input frames {t}", 1.0, replace(shipped, frames=t)) for t in config.frames if t != 1]
+        unknown = set(config.variants) - set(VARIANTS)
+        if unknown:
+            raise ValueError(f"unknown retraining variants {sorted(unknown)} (known: {VARIANTS})")
+        groups = {
+            "anchors": [(f"anchors {round(100 * f)}%", f, shipped) for f in config.fractions],
+            "local": [("no nearest-surface vectors (local=False)", 1.0, replace(shipped, local=False))],
+            "person": [("person's frame (frame=person)", 1.0, replace(shipped, frame="person"))],
+            "frames": [(f"input frames {t}", 1.0, replace(shipped, frames=t)) for t in config.frames if t != 1],
+        }
+        variants = [v for group in VARIANTS if group in config.variants for v in groups[group]]
         rows, notes = {}, {}
         for label, fraction, field_config in variants:
             t0 = time.perf_counter()
@@ -112,7 +123,7 @@ def run_retrain(config: RetrainConfig, out_dir=None, log=None) -> dict:
             notes[label] = {"anchors": int(len(kept)), "of": int(len(np.unique(data.anchor_id))),
                             "motions": int(len(subset)), "train_s": round(trained, 1),
                             "eval_s": round(time.perf_counter() - t0 - trained, 1), "local": field_config.local,
-                            "frames": field_config.frames}
+                            "frames": field_config.frames, "frame": field_config.frame}
             if log:
                 log(f"retrain {action} {label}: {notes[label]}")
         result["actions"][action] = {"rows": rows, "notes": notes, "scenes": len(scenes)}
@@ -133,7 +144,10 @@ def markdown(result: dict) -> str:
              f"evaluated on {cfg['scenes']} library scenes with {cfg['samples']} candidates (the shipped fields "
              "trained 3,000 steps: these rows compare the variants with each other, not with the shipped NIFTY). "
              "Anchor subsets drawn with `numpy.random.default_rng(seed)`. \"input frames T\": the field reads the "
-             "last T poses of the motion (the paper's 1/5/10/15; T = 1 is the \"anchors 100%\" row).", ""]
+             "last T poses of the motion (the paper's 1/5/10/15; T = 1 is the \"anchors 100%\" row). \"person's "
+             "frame\": the field reads the pose and the object in the person's own frame (the paper's local "
+             "human frame) instead of the object's canonical frame. \"no nearest-surface vectors\": our "
+             "features off (the shipped fields have them).", ""]
     for action, res in result["actions"].items():
         lines += [f"{action}:", ""]
         rows = {f"{k} ({v['anchors']}/{v['of']} anchors, {v['motions']} motions)": res["rows"][k]
