@@ -26,9 +26,10 @@ Columns (per action; means over the motions unless said):
   seat_cm   sit: the pelvis joint's height over the seat top in the last frame (median,
             [5th, 95th]); real seated CMU anchors over their fitted seats beside it
   front     % of scenes whose chosen front is the object's true one (kinds with a front)
-  floating  % of motions with both soles more than 5 cm over the floor in some frame before
-            the last second (walking keeps a foot down; a body lifted onto a tall seat too
-            early floats)
+  floating  % of motions with both soles more than 5 cm over the floor in some frame of the
+            walk (before the last second and before the pelvis first drops 10 cm under
+            its start: walking keeps a foot down; a body lifted onto a tall seat too early
+            floats)
   hands     lift: % of motions whose last frame has both wrist bones within 5 cm of the
             object, on opposite sides or on a handle (``core.factory.metrics.hands``)
 
@@ -49,7 +50,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 STILL_M_S = 0.15  # a foot this slow (3D) is standing
-FLOAT_M = 0.05    # both soles higher than this before the last second: the body floats
+FLOAT_M = 0.05    # both soles higher than this during the walk: the body floats
+SIT_DROP_M = 0.10  # the walk ends where the pelvis first drops this far under its start
 FRONT_KINDS = {"chair", "armchair", "bench", "table", "box", "suitcase", "sofa", "tall_back_chair",
                "bar_stool_with_back", "garden_bench_with_back", "deep_armchair", "wide_crate", "flat_parcel"}
 
@@ -135,7 +137,12 @@ def _floor_and_feet(verts, heads, feet, fps):
     step = np.linalg.norm(np.diff(toe[:, :2], axis=0), axis=-1)
     h = 0.5 * (soles[1:, 1] + soles[:-1, 1])
     sole_skate = 100.0 * float(np.mean(skate_weights(h) * step)) * (fps / 30.0) if len(step) else 0.0
-    approach = soles[: max(0, len(soles) - int(round(fps)))]
+    # the walk: before the last second and before the pelvis first drops 10 cm under its
+    # start (a seated sitter may lift its feet, a bar stool's rests them on the rung)
+    pelvis = heads["pelvis"][:, 2]
+    dropped = np.flatnonzero(pelvis < pelvis[0] - SIT_DROP_M)
+    walk_end = min(len(soles) - int(round(fps)), int(dropped[0]) if len(dropped) else len(soles))
+    approach = soles[: max(0, walk_end)]
     floating = bool((approach.min(1) > FLOAT_M).any()) if len(approach) else False
     return {"below_1cm": bool((lowest < -0.01).any()), "lowest_m": float(lowest.min()), "floating": floating,
             "planted_sole_m": float(np.percentile(planted, 95)) if planted else 0.0,
