@@ -114,3 +114,13 @@ def test_retrain_runs_every_variant(weights, tmp_path):
     assert notes["input frames 3"]["frames"] == 3 and notes["anchors 100%"]["frames"] == 1
     assert notes["anchors 50%"]["anchors"] == 2 and notes["anchors 100%"]["anchors"] == 4
     assert "anchors 50%" in res["markdown"]
+
+
+def test_the_retraining_variants_are_reported_in_their_order():
+    from core.factory.evaluation.retrain import variant_order
+
+    labels = ["input frames 10", "anchors 100%", "person's frame (frame=person)", "anchors 10%", "input frames 5",
+              "no nearest-surface vectors (local=False)", "anchors 25%"]
+    assert sorted(labels, key=variant_order) == [
+        "anchors 10%", "anchors 25%", "anchors 100%", "no nearest-surface vectors (local=False)",
+        "person's frame (frame=person)", "input frames 5", "input frames 10"]

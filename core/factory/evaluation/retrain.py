@@ -151,12 +151,22 @@ def markdown(result: dict) -> str:
     for action, res in result["actions"].items():
         lines += [f"{action}:", ""]
         rows = {f"{k} ({v['anchors']}/{v['of']} anchors, {v['motions']} motions)": res["rows"][k]
-                for k, v in res["notes"].items()}
+                for k, v in sorted(res["notes"].items(), key=lambda item: variant_order(item[0]))}
         lines += table(rows, MAIN_COLUMNS + (SOLE_SKATE_COLUMN,)) + [""]
         lines += [reading(res), ""]
     if result.get("note"):
         lines += [result["note"], ""]
     return "\n".join(lines)
+
+
+def variant_order(label: str) -> tuple:
+    """The report's order of the variants (results.json sorts its keys): the anchor
+    subsets by size, our features off, the person's frame, the input frames by count."""
+    number = "".join(c for c in label if c.isdigit())
+    for rank, prefix in enumerate(("anchors", "no nearest-surface", "person's frame", "input frames")):
+        if label.startswith(prefix):
+            return rank, int(number) if number else 0
+    return len(VARIANTS), 0
 
 
 READ_COLUMNS = (("%D2O <= 2 cm", "pct_d2o_within_2cm", 1), ("%pen <= 2 cm (paper's)", "pct_penetration_sum_within_2cm", 1),
