@@ -29,7 +29,9 @@ Columns (per action; means over the motions unless said):
   floating  % of motions with both soles more than 5 cm over the floor in some frame of the
             walk (before the last second and before the pelvis first drops 10 cm under
             its start: walking keeps a foot down; a body lifted onto a tall seat too early
-            floats)
+            floats; two swings of the finishing that overlap, each 5 cm up at mid-swing,
+            count too); walk_air: the lower sole's highest point during the walk (95th pct
+            over the motions), cm
   hands     lift: % of motions whose last frame has both wrist bones within 5 cm of the
             object, on opposite sides or on a handle (``core.factory.metrics.hands``)
 
@@ -144,7 +146,9 @@ def _floor_and_feet(verts, heads, feet, fps):
     walk_end = min(len(soles) - int(round(fps)), int(dropped[0]) if len(dropped) else len(soles))
     approach = soles[: max(0, walk_end)]
     floating = bool((approach.min(1) > FLOAT_M).any()) if len(approach) else False
+    walk_air = float(approach.min(1).max()) if len(approach) else 0.0   # the lower sole's highest, m
     return {"below_1cm": bool((lowest < -0.01).any()), "lowest_m": float(lowest.min()), "floating": floating,
+            "walk_air_m": walk_air,
             "planted_sole_m": float(np.percentile(planted, 95)) if planted else 0.0,
             "skate": float(foot_skating(joints, fps)), "sole_skate": sole_skate}
 
@@ -293,6 +297,7 @@ def summarize(rows):
     s = {"n": len(rows),
          "pct_below_1cm": 100.0 * np.mean([r["below_1cm"] for r in rows]),
          "pct_floating": 100.0 * np.mean([r.get("floating", False) for r in rows]),
+         "walk_air_cm_p95": 100.0 * float(np.percentile([r.get("walk_air_m", 0.0) for r in rows], 95)),
          "lowest_cm": 100.0 * min(r["lowest_m"] for r in rows),
          "planted_sole_cm_p95": 100.0 * float(np.percentile([r["planted_sole_m"] for r in rows], 95)),
          "skate": float(np.mean([r["skate"] for r in rows])),
