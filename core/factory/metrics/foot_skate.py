@@ -37,7 +37,9 @@ REFERENCE_FPS = 30.0
 
 def skate_weights(heights: np.ndarray, threshold: float = FOOT_HEIGHT_THRESHOLD_M) -> np.ndarray:
     """Per-step weights w = clip(2 - 2^(h / H), 0, 1) for heights (...,) in metres."""
-    return np.clip(2.0 - np.power(2.0, np.asarray(heights, dtype=np.float64) / threshold), 0.0, 1.0)
+    # (the exponent capped: any height over 2 H already weighs 0, and a far one overflowed)
+    exponent = np.minimum(np.asarray(heights, dtype=np.float64) / threshold, 2.0)
+    return np.clip(2.0 - np.power(2.0, exponent), 0.0, 1.0)
 
 
 def foot_skating(
