@@ -2,7 +2,7 @@
 NIFTY character (Clean Up Feet on, as the add-on's default) on four seats of rising
 height (a chair, a low stool, a bar stool, a table), seen side on at seat level.
 
-    python tools/render_seat_side.py [--out docs/seat_side.png] [--seed 0] [--frame -1]
+    python tools/render_seat_side.py [--out docs/seat_side.png] [--seed 0] [--before-end N]
 
 One row of four tiles; run it on two versions of the code and stack the rows for a
 before/after sheet (``--stack A.png B.png --out C.png``).
@@ -26,6 +26,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=REPO / "docs" / "seat_side.png")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--before-end", type=int, default=0, help="render this many frames before the last (the way down)")
     p.add_argument("--stack", nargs="+", type=Path, default=None, help="stack these rows (PNG) into --out")
     args = p.parse_args(argv)
     sys.path.insert(0, str(REPO / "tools"))
@@ -55,7 +56,7 @@ def main(argv=None) -> int:
         obj, _ = add_library_object(bpy.context, kind, variant, (0.0, 2.5, 0.0), math.pi)
         job = generate_on(bpy, scene, rig, obj, "sit", args.seed)
         job.apply(bpy.context)
-        last = int(rig.animation_data.action.frame_range[1])
+        last = int(rig.animation_data.action.frame_range[1]) - max(0, args.before_end)
         # side on, a little above the seat: the buttocks over (or in) the seat show
         _camera(bpy, scene, (0.0, 2.4), name="Side", floor_size=14.0, offset=(3.2, 0.0, 0.7))
         tiles.append(render_frames(bpy, scene, (last,)))
