@@ -148,7 +148,10 @@ def markdown(result: dict) -> str:
              "frame\": the field reads the pose and the object in the person's own frame (the paper's local "
              "human frame) instead of the object's canonical frame. \"no nearest-surface vectors\": our "
              "features off (the shipped fields have them).", ""]
-    for action, res in result["actions"].items():
+    order = [a for a in cfg.get("actions", ()) if a in result["actions"]] + [
+        a for a in result["actions"] if a not in cfg.get("actions", ())]       # (results.json sorts its keys)
+    for action in order:
+        res = result["actions"][action]
         lines += [f"{action}:", ""]
         rows = {f"{k} ({v['anchors']}/{v['of']} anchors, {v['motions']} motions)": res["rows"][k]
                 for k, v in sorted(res["notes"].items(), key=lambda item: variant_order(item[0]))}
