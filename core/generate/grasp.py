@@ -10,7 +10,8 @@ palm), the correction faded in over the last ``fade_s`` with a smootherstep, so 
 keeps the path it took and lands where it was going. Each arm follows by two-bone IK
 (shoulder fixed, the elbow kept in its bending plane, the hand keeping its orientation,
 as the legs in ``feet.py``). A wrist farther than ``reach_m`` was not reaching for the
-object and stays where it is.
+object and stays where it is, and no wrist is moved down (a hand pushed down onto a
+12 cm parcel put its fingers through the floor: the floor's pass has already run).
 """
 
 from __future__ import annotations
@@ -52,6 +53,9 @@ def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = 
         if config.gap_m < dist[k] <= config.reach_m:
             nearest = points[idx[k]]
             out[k] = nearest + config.gap_m * (wrists[k] - nearest) / dist[k]
+            # never lower: pushed down at a flat parcel, the hand's fingers went through
+            # the floor (generalisation lifts, 2026-12-18); sideways or up only
+            out[k, 2] = max(out[k, 2], wrists[k, 2])
     return out
 
 

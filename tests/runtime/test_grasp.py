@@ -92,3 +92,10 @@ def test_on_another_skeleton_its_own_wrists_land():
     # posed on the motion's own bones the same rotations miss the box by more
     own = out.joints()[-1, ARMS[1][2]]
     assert abs(trimesh.proximity.signed_distance(mesh, own[None]))[0] > 0.04
+
+
+def test_a_wrist_is_never_moved_down():
+    """Over a flat parcel the nearest point is below the wrist: it moves sideways or up only."""
+    points = np.array([[0.0, 0.0, 0.0]])
+    got = wrist_targets(np.array([[0.0, 0.08, 0.06], [0.0, 0.0, 0.5]]), points)
+    assert got[0, 2] >= 0.06 - 1e-12 and got[0, 1] < 0.08
