@@ -209,19 +209,5 @@ class NearestAnchorField(nn.Module):
         nearest = self.anchors.to(pose.dtype)[d.argmin(dim=1)]
         return nearest - pose
 
-    def pose_features(self, pose: torch.Tensor) -> torch.Tensor:
-        """(B, N, 3) or (B, T, N, 3) -> (B, N, 3 T): each point's last position, then its
-        earlier positions relative to it (oldest first)."""
-        frames = self.config.frames
-        if pose.ndim == 3:
-            pose = pose[:, None]
-        if pose.shape[1] != frames:
-            raise ValueError(f"this field reads {frames} input frame(s), got a pose of {pose.shape[1]}")
-        last = pose[:, -1]
-        if frames == 1:
-            return last
-        earlier = (pose[:, :-1] - last[:, None]).permute(0, 2, 1, 3).flatten(2)   # (B, N, 3 (T - 1))
-        return torch.cat([last, earlier], dim=-1)
-
     def energy(self, pose: torch.Tensor, object_points=None, object_token=None) -> torch.Tensor:
         return self.predict(pose).pow(2).flatten(1).sum(-1)

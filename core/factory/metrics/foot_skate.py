@@ -61,10 +61,14 @@ def foot_skating(
     if joints.shape[0] < 2:
         return 0.0
     toe = joints[:, JOINT_INDEX[joint]]
-    step = np.linalg.norm(np.diff(toe[:, :2], axis=0), axis=-1)  # (F-1,)
-    height = 0.5 * (toe[1:, 2] + toe[:-1, 2])
-    per_step = skate_weights(height, threshold) * step * (fps / REFERENCE_FPS)
-    return float(100.0 * per_step.mean())
+    return weighted_slide(toe[:, :2], toe[:, 2], fps, threshold)
+
+
+def weighted_slide(xy: np.ndarray, heights: np.ndarray, fps: float, threshold: float) -> float:
+    """(F, 2) horizontal positions, (F,) heights (m) -> the formula's cm per frame at 30 fps."""
+    step = np.linalg.norm(np.diff(xy, axis=0), axis=-1)          # (F-1,)
+    height = 0.5 * (heights[1:] + heights[:-1])
+    return float(100.0 * (skate_weights(height, threshold) * step * (fps / REFERENCE_FPS)).mean())
 
 
 def sole_foot_skating(
@@ -88,7 +92,4 @@ def sole_foot_skating(
         return 0.0
     if sole.shape != (joints.shape[0],):
         raise ValueError(f"sole_heights must be ({joints.shape[0]},), got {sole.shape}")
-    toe = joints[:, JOINT_INDEX[joint]]
-    step = np.linalg.norm(np.diff(toe[:, :2], axis=0), axis=-1)
-    height = 0.5 * (sole[1:] + sole[:-1])
-    return float(100.0 * (skate_weights(height, threshold) * step * (fps / REFERENCE_FPS)).mean())
+    return weighted_slide(joints[:, JOINT_INDEX[joint], :2], sole, fps, threshold)
