@@ -37,7 +37,7 @@ import torch
 from torch import nn
 
 from core.diffusion.denoiser import PointNet
-from core.field.pose import POSE_POINTS, ROOT_POINT
+from core.field.pose import POSE_POINTS, ROOT_POINT, last_pose
 
 FIELD_KINDS = ("offset", "distance", "nearest_anchor")
 FIELD_FRAMES = ("object", "person")
@@ -105,15 +105,14 @@ class InteractionField(nn.Module):
         -> offsets of the last pose (B, 23 + markers, 3) or distances (B,)."""
         turn = None
         if self.config.frame == "person":
-            origin, turn = person_frame(pose[:, -1] if pose.ndim == 4 else pose)
-            pose = (pose - (origin[:, None, None] if pose.ndim == 4 else origin[:, None])) @ (
-                turn[:, None] if pose.ndim == 4 else turn)
+            origin, turn = person_frame(last_pose(pose))
+            pose = ((pose.reshape(pose.shape[0], -1, 3) - origin[:, None]) @ turn).reshape(pose.shape)
             object_points = (object_points.to(pose.dtype) - origin[:, None]) @ turn
             object_token = None                        # the object as this pose sees it
         if object_token is None:
             object_token = self.encode_object(object_points)
         features = self.pose_features(pose)
-        last = pose[:, -1] if pose.ndim == 4 else pose
+        last = last_pose(pose)
         if self.config.local:
             features = torch.cat([features, nearest_surface_vector(last, object_points[:, : self.config.local_points])],
                                  dim=-1)

@@ -13,9 +13,9 @@ corrected body it keeps reaching at 100% and puts the keyed pelvis 6-8 cm over t
 
 from __future__ import annotations
 
-import numpy as np
-
 from dataclasses import replace
+
+import numpy as np
 
 from core.generate.feet import FinishedFeet, finish_feet, sole_depth  # noqa: F401  (sole_depth: the add-on's keying)
 from core.generate.grasp import finish_grasp

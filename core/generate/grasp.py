@@ -24,7 +24,7 @@ import torch
 
 from core.generate.feet import local_from_world, smootherstep, two_bone_ik
 from core.motion.motion import Motion
-from core.objects.point_cloud import sample_surface_points
+from core.generate.collision import object_points
 from core.rotations import quat_from_matrix
 from core.skeleton import JOINT_INDEX, forward_kinematics
 
@@ -70,8 +70,7 @@ def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray 
     for the feet); default the motion's own."""
     if motion.num_frames < 2 or vertices is None or faces is None or len(faces) == 0:
         return motion
-    points = np.asarray(sample_surface_points(np.asarray(vertices, np.float64), np.asarray(faces), POINTS, seed=0),
-                        np.float64)
+    points = object_points(np.asarray(vertices, np.float64), np.asarray(faces), POINTS)
     if offsets is None and root is None:
         joints, world_rot = motion.forward_kinematics()
     else:

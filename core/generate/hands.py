@@ -23,7 +23,7 @@ import numpy as np
 import scipy.spatial
 
 from core.motion.motion import Motion
-from core.objects.point_cloud import sample_surface_points
+from core.generate.collision import object_points
 from core.skeleton import JOINT_INDEX
 
 WRISTS = (JOINT_INDEX["left_wrist"], JOINT_INDEX["right_wrist"])
@@ -60,7 +60,6 @@ def hands_penalty(motions: Sequence[Motion], vertices: np.ndarray, faces: np.nda
     out = np.zeros(len(motions))
     if action != "lift" or weight <= 0 or len(motions) == 0 or len(faces) == 0:
         return out
-    points = sample_surface_points(np.asarray(vertices, np.float64), np.asarray(faces), POINTS, seed=0)
-    gaps, held = wrist_terms(last_wrists(motions), np.asarray(points, np.float64))
+    gaps, held = wrist_terms(last_wrists(motions), object_points(vertices, faces, POINTS))
     excess = np.maximum(gaps - tolerance, 0.0)
     return weight * ((excess ** 2).sum(-1) + np.where(held, 0.0, SAME_SIDE_M ** 2))
