@@ -78,6 +78,12 @@ class FootContactConfig:
     min_swing_s: float = 0.2
     # no frame of a planted span lies farther than this (m) from where it holds the toe
     max_offset: float = 0.15
+    # walking keeps a foot down: where both feet would swing at once, one of them holds
+    # on (``one_foot_down``) while its own swing keeps at least this long (s) ...
+    min_kept_swing_s: float = 0.1
+    # ... and where neither can, the lower sole rises no higher than this (m) by the
+    # swings' clearance: two swings 5 cm up at once made both soles leave the floor together
+    both_swing_height: float = 0.02
 
 @dataclass(frozen=True)
 class FinishedFeet:
@@ -271,8 +277,55 @@ def gait_contacts(planted: np.ndarray, heights: np.ndarray, toe_xy: np.ndarray, 
         for a, b in spans(wants[:, k]):
             if b - a >= min_len and _path_length(toe_xy[a:b, k]) <= config.max_hold:
                 out[a:b, k] = True
-    return np.stack([_trim_to_reach(steps_of_foot(out[:, k], heights[:, k], toe_xy[:, k], fps, config), toe_xy[:, k],
-                                    config.max_offset) for k in range(2)], axis=1)
+    steps = np.stack([_trim_to_reach(steps_of_foot(out[:, k], heights[:, k], toe_xy[:, k], fps, config), toe_xy[:, k],
+                                     config.max_offset) for k in range(2)], axis=1)
+    return one_foot_down(steps, toe_xy, fps, config)
+
+
+def _hold_cost(xy: np.ndarray, a: int, b: int) -> float:
+    """How far (m) the toe strays from where a foot planted over [a, b) is held."""
+    return float(np.linalg.norm(xy[a:b] - span_anchor(xy, a, b), axis=-1).max())
+
+
+def one_foot_down(contacts: np.ndarray, toe_xy: np.ndarray, fps: float,
+                  config: FootContactConfig = FootContactConfig()) -> np.ndarray:
+    """(F, 2) planted frames -> the same with no frame where both feet swing, where
+    that can be had: walking has no flight (measured on 30 library lifts: the two
+    feet's swings overlapped in nearly every motion, both soles 4-5 cm up together
+    after the swings' lift, a hop). Over each run of frames where both feet are free,
+    one foot holds on: the span before the run is carried through it (the foot lifts
+    off later) or the span after it starts at the run's first frame (it lands sooner),
+    whichever keeps the held toe nearest its generated path, so long as that foot's swing
+    keeps ``min_kept_swing_s`` and the toe stays within ``max_offset`` of its hold.
+    toe_xy: (F, 2, 2) the toes' horizontal positions."""
+    out = np.array(contacts, dtype=bool)
+    frames = len(out)
+    kept = max(2, int(round(config.min_kept_swing_s * fps)))
+    for _ in range(frames):
+        free = ~out[:, 0] & ~out[:, 1]
+        best = None
+        for s, e in spans(free):
+            options = []
+            for k in range(2):
+                swing = next((ab for ab in spans(~out[:, k]) if ab[0] <= s and e <= ab[1]), None)
+                if swing is None:
+                    continue
+                b, a = swing
+                if b > 0 and a - e >= kept:       # lifts off later: the span before reaches e
+                    start = spans(out[:b, k])[-1][0]
+                    options.append((_hold_cost(toe_xy[:, k], start, e), k, start, e))
+                if a < frames and s - b >= kept:  # lands sooner: the span after starts at s
+                    stop = next(y for x, y in spans(out[:, k]) if x == a)
+                    options.append((_hold_cost(toe_xy[:, k], s, stop), k, s, stop))
+            options = [o for o in options if o[0] <= config.max_offset]
+            if options:
+                best = min(options)
+                break
+        if best is None:
+            break
+        _, k, a, b = best
+        out[a:b, k] = True
+    return out
 
 
 def _fade(n: int) -> np.ndarray:
@@ -338,9 +391,27 @@ def foot_shifts(toes: np.ndarray, soles: np.ndarray, contacts: np.ndarray, fps: 
             shifts[a:b, k] = span
         for (_, b, before), (a, _, after) in zip(held, held[1:]):
             _lift_swing(shifts[b:a, k], soles[b:a, k], xy[b:a], xy[b - 1] + before[-1, :2], xy[a] + after[0, :2], fps, config)
-        # no sole below the floor, planted or not
+    _one_sole_low(shifts, soles, contacts, config.both_swing_height)
+    for k in range(2):  # no sole below the floor, planted or not
         shifts[:, k, 2] = np.maximum(shifts[:, k, 2], -soles[:, k])
     return shifts
+
+
+def _one_sole_low(shifts: np.ndarray, soles: np.ndarray, contacts: np.ndarray, height: float) -> None:
+    """Where both feet swing at once (``one_foot_down`` could not hold either), the lower
+    sole is raised by the swings' lift to at most ``height`` over the floor (or where it
+    was generated, if higher): a foot stays near the floor. shifts (F, 2, 3) in place;
+    soles (F, 2) heights before; contacts (F, 2) planted."""
+    free = ~contacts[:, 0] & ~contacts[:, 1]
+    if not free.any():
+        return
+    after = soles + shifts[..., 2]
+    lower = np.argmin(after, axis=1)
+    f = np.flatnonzero(free)
+    k = lower[f]
+    limit = np.maximum(height, soles[f, k])
+    excess = np.maximum(0.0, after[f, k] - limit)
+    shifts[f, k, 2] -= np.minimum(excess, np.maximum(0.0, shifts[f, k, 2]))  # only the lift is taken back
 
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)

@@ -191,7 +191,8 @@ def test_nothing_above_the_legs_goes_under_the_floor():
 def test_a_shuffling_swing_foot_is_lifted_between_its_steps():
     """Between two planted spans the swing foot clears the floor (the generated walk
     shuffles): the sole reaches the configured clearance mid-swing, planted spans stay on
-    the floor, and without the clearance the same motion keeps its low swing."""
+    the floor, and without the clearance the same motion keeps its low swing. (A swing
+    while the other foot swings too keeps lower: ``test_walking_keeps_a_foot_down``.)"""
     from core.generate.feet import sole_heights, sole_points, spans
 
     m = generated("sit")
@@ -203,14 +204,57 @@ def test_a_shuffling_swing_foot_is_lifted_between_its_steps():
     for k in range(2):
         runs = spans(lifted.contacts[:, k])
         for (_, b), (a, _) in zip(runs, runs[1:]):
-            if a - b >= 6:
-                mid = (a + b) // 2
+            mid = (a + b) // 2
+            if a - b >= 6 and lifted.contacts[mid, 1 - k]:
                 assert soles[mid, k] >= 0.9 * FootContactConfig().swing_clearance * np.sin(np.pi * (mid - b + 1) / (a - b + 1))
                 swings += 1
         for a, b in runs:
             assert np.abs(soles[a:b, k]).max() < 0.01
     assert swings >= 2
     assert soles.mean() > soles_flat.mean()
+
+
+@pytest.mark.parametrize("action", ["sit", "lift"])
+def test_walking_keeps_a_foot_down(action):
+    """No hop: two swings at once do not both lift their feet off the floor. Before
+    ``one_foot_down`` the two feet's swings overlapped in nearly every generated motion,
+    both soles 4-5 cm up together."""
+    from core.generate.feet import sole_heights, sole_points
+
+    m = generated(action)
+    out = finish_feet(m)
+    soles = sole_heights(out.motion.rotation_matrices(), out.motion.root_translation, sole_points(m.skeleton))
+    limit = np.maximum(FootContactConfig().both_swing_height, out.soles_before.min(1)) + 1e-3
+    assert (soles.min(1) <= limit).all()
+    unheld = finish_feet(m, FootContactConfig(min_kept_swing_s=1e3)).contacts  # no foot can hold on
+    both_free = (~out.contacts).all(1).mean()
+    assert both_free < 0.8 * (~unheld).all(1).mean()   # measured: sit 0.17 -> 0.05 of the frames, lift 0.26 -> 0.19
+
+
+def test_one_foot_holds_on_while_the_other_swings():
+    from core.generate.feet import one_foot_down
+
+    frames = 40
+    planted = np.zeros((frames, 2), dtype=bool)
+    planted[:12, 0] = planted[24:, 0] = True   # left swings over 12-23
+    planted[:8, 1] = planted[18:, 1] = True    # right swings over 8-17: both free over 12-17
+    xy = np.zeros((frames, 2, 2))
+    xy[12:24, 0, 0] = np.linspace(0.0, 0.4, 12)
+    xy[24:, 0, 0] = 0.4
+    xy[8:13, 1, 0] = np.linspace(0.0, 0.4, 5)   # ... the right toe is where it lands by frame 12
+    xy[13:, 1, 0] = 0.4
+    out = one_foot_down(planted, xy, 30.0)
+    free = ~out[:, 0] & ~out[:, 1]
+    assert not free.any()
+    assert (out | planted).sum() == out.sum()          # only holds added
+    for k in range(2):                                 # each foot still takes its step
+        assert (~out[:, k]).sum() >= 3
+    far = xy.copy()
+    far[8:18, 1, 0] = np.linspace(0.0, 3.0, 10)        # both feet far from any hold: left as it is
+    far[18:, 1, 0] = 3.0
+    far[12:24, 0, 0] = np.linspace(0.0, 3.0, 12)
+    far[24:, 0, 0] = 3.0
+    assert (one_foot_down(planted, far, 30.0) == planted).all()
 
 
 def test_steps_of_a_foot_plant_its_ends_join_flickers_and_give_swings_time():
