@@ -141,12 +141,16 @@ def fit_capsules(vertices, weights, rest_joints, *, segments: int = 1) -> BodyCa
                 piece = np.stack([(1 - t0) * rows[0] + t0 * rows[1], (1 - t1) * rows[0] + t1 * rows[1]])
                 cut.append((f"{name}[{s}]", k, piece))
         axes = cut
-    # Each vertex goes to the nearest capsule axis of its owner joint.
+    # Each vertex goes to the nearest capsule axis of its owner joint (distances are
+    # taken to the owner's axes only: 10x less work than every vertex to every axis)
     ends = np.stack([rows @ joints for _, _, rows in axes])  # (C, 2, 3)
     owner_of = np.array([k for _, k, _ in axes])
-    dist = np.stack([_segment_distance(vertices, e[0], e[1]) for e in ends], axis=1)  # (V, C)
-    dist_own = np.where(owner_of[None, :] == owner[:, None], dist, np.inf)
-    nearest = dist_own.argmin(axis=1)
+    dist = np.full((len(vertices), len(axes)), np.inf)  # (V, C), inf off the owner's axes
+    for k in np.unique(owner_of):
+        mine = np.flatnonzero(owner == k)
+        for c in np.flatnonzero(owner_of == k):
+            dist[mine, c] = _segment_distance(vertices[mine], ends[c, 0], ends[c, 1])
+    nearest = dist.argmin(axis=1)
     names, owners, rows_out, radii, margins = [], [], [], [], []
     for c, (name, k, rows) in enumerate(axes):
         d = dist[nearest == c, c]

@@ -51,8 +51,9 @@ def inner_capsules(body: BodyShape) -> BodyCapsules:
     ends = caps.endpoints(body.rest_joints)
     a, ab = ends[:, 0], ends[:, 1] - ends[:, 0]
     ap = body.vertices[:, None, :] - a[None]
-    t = np.clip((ap * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0.0, 1.0)
-    residual = np.linalg.norm(ap - t[..., None] * ab, axis=-1) - caps.radii[None]   # (V, C)
+    t = np.clip(np.einsum("vcd,cd->vc", ap, ab) / np.maximum((ab * ab).sum(-1), 1e-12), 0.0, 1.0)
+    off = ap - t[..., None] * ab
+    residual = np.sqrt(np.einsum("vcd,vcd->vc", off, off)) - caps.radii[None]   # (V, C)
     nearest = residual.argmin(1)
     radii = caps.radii.copy()
     for c in range(caps.num_capsules):

@@ -40,12 +40,38 @@ def check_mesh_size(num_vertices: int, num_triangles: int, name: str = "the obje
             "proxy of the object")
 
 
+def _read_plain_obj(path: Path, size: int):
+    """(vertices, faces) of a plain OBJ, or (None, None): not an OBJ, too large for the
+    small reader, or one it does not take (trimesh reads it then)."""
+    from core.geometry.obj_file import FAST_OBJ_BYTES, NotPlainObj, read_obj
+
+    if path.suffix.lower() != ".obj" or size > FAST_OBJ_BYTES:
+        return None, None
+    try:
+        vertices, faces = read_obj(path)
+    except NotPlainObj:
+        return None, None
+    except OSError as exc:
+        raise MeshError(f"cannot read mesh {path}: {exc}") from exc
+    return (vertices, faces) if len(faces) else (None, None)
+
+
+def _read_with_trimesh(path: Path):
+    import trimesh
+
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many kinds for unreadable files
+        raise MeshError(f"cannot read mesh {path}: {str(exc)[:300] or type(exc).__name__}") from exc
+    return (np.asarray(getattr(mesh, "vertices", np.zeros((0, 3)))),
+            np.asarray(getattr(mesh, "faces", np.zeros((0, 3)))))
+
+
 def load_mesh_file(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     """(vertices (V, 3) float64 metres Z up, faces (T, 3) int64) of a mesh file, every
     part merged (a glTF scene's node transforms applied). MeshError, saying what to do,
-    for a missing, unreadable, empty or oversized file."""
-    import trimesh
-
+    for a missing, unreadable, empty or oversized file. A plain OBJ is read by
+    ``obj_file.read_obj`` (no trimesh import: issue 18), every other file by trimesh."""
     path = Path(path)
     if not path.exists():
         raise MeshError(f"no mesh file {path}")
@@ -55,12 +81,9 @@ def load_mesh_file(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     if size > MAX_MESH_FILE_BYTES:
         raise MeshError(f"the mesh file {path} is {size / 2**30:.1f} GB, more than the {MAX_MESH_FILE_BYTES / 2**30:.0f} "
                         f"GB of a {MAX_MESH_TRIANGLES:,}-triangle mesh NIFTY takes: decimate it first")
-    try:
-        mesh = trimesh.load(path, force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many kinds for unreadable files
-        raise MeshError(f"cannot read mesh {path}: {str(exc)[:300] or type(exc).__name__}") from exc
-    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))))
-    vertices = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))))
+    vertices, faces = _read_plain_obj(path, size)
+    if vertices is None:
+        vertices, faces = _read_with_trimesh(path)
     if faces.ndim != 2 or faces.shape[1:] != (3,) or len(faces) == 0 or vertices.ndim != 2 \
             or vertices.shape[1:] != (3,):
         raise MeshError(f"the mesh file {path} holds no triangles: is it a mesh (.obj, .ply, .stl, .glb, ...)?")

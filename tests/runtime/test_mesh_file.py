@@ -82,3 +82,48 @@ def test_unreadable_mesh_files_say_so(tmp_path):
                           ("missing.ply", "no mesh file")):
         with pytest.raises(MeshError, match=message):
             load_mesh_file(tmp_path / name)
+
+
+def _triangles(faces) -> list[tuple[int, ...]]:
+    """Each triangle turned to start at its smallest index (winding kept), sorted: a
+    polygon may be cut into a fan from another corner."""
+    out = []
+    for t in np.asarray(faces).tolist():
+        k = t.index(min(t))
+        out.append(tuple(t[k:] + t[:k]))
+    return sorted(out)
+
+
+def test_a_plain_obj_is_read_without_trimesh_as_trimesh_reads_it(chair, tmp_path, monkeypatch):
+    """The small OBJ reader (issue 18: importing trimesh is a tenth of ``sample``'s run)
+    gives trimesh's vertices and triangles, on an exported mesh and on a hand-written one
+    with quads, a pentagon, slashed corners and negative indices."""
+    v, f = chair
+    trimesh.Trimesh(v, f, process=False).export(tmp_path / "chair.obj")
+    text = ("# hand-written\no part\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0 0.5 0.5 0.5\n"
+            "vt 0 0\nvn 0 0 1\nf 1/1/1 2/1/1 3/1/1 4/1/1\ng top\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\nv 0.5 1.5 1\n"
+            "s off\nf -5//1 -4//1 -3//1 -2//1 -1//1\nf 5 6 2\n")
+    (tmp_path / "hand.obj").write_text(text)
+    # materials skipped (trimesh would look for the .mtl and need an image library)
+    (tmp_path / "hand_mtl.obj").write_text("mtllib x.mtl\nusemtl m\n" + text)
+    for name, same_as in (("chair.obj", "chair.obj"), ("hand_mtl.obj", "hand.obj")):
+        reference = trimesh.load(tmp_path / same_as, force="mesh", process=False)
+        with monkeypatch.context() as m:
+            m.setattr(trimesh, "load", lambda *a, **k: pytest.fail("read by trimesh"))
+            got_v, got_f = load_mesh_file(tmp_path / name)
+        np.testing.assert_allclose(got_v, reference.vertices, atol=1e-9)
+        assert _triangles(got_f) == _triangles(reference.faces)  # the same triangles, the same winding
+    assert got_f.tolist() == [[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7], [4, 7, 8], [4, 5, 1]]
+
+
+def test_an_obj_the_small_reader_does_not_take_goes_to_trimesh(tmp_path):
+    from core.geometry.obj_file import NotPlainObj, read_obj
+
+    (tmp_path / "odd.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nv 1 x 0\n")
+    with pytest.raises(NotPlainObj):
+        read_obj(tmp_path / "odd.obj")
+    with pytest.raises(MeshError, match="cannot read mesh|holds no triangles|not numbers"):
+        load_mesh_file(tmp_path / "odd.obj")   # trimesh's turn: it cannot read "x" either
+    (tmp_path / "bad_index.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n")
+    with pytest.raises(MeshError, match="index vertices that do not exist"):
+        load_mesh_file(tmp_path / "bad_index.obj")
