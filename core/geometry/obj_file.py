@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-#: Larger OBJ files go to trimesh: its reader is vectorised and the import is a small
-#: part of reading them (this one is ~1 s per 10 MB).
-FAST_OBJ_BYTES = 32 << 20
+#: Larger OBJ files go to trimesh: measured, this reader takes 0.1 s a MB, trimesh's
+#: (vectorised) 0.05 s a MB after its 0.25 s import: they break even near 5 MB.
+FAST_OBJ_BYTES = 4 << 20
 
 
 class NotPlainObj(ValueError):
