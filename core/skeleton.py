@@ -140,13 +140,56 @@ def forward_kinematics(
     if not torch.is_tensor(offsets):
         offsets = torch.from_numpy(np.array(offsets, dtype=np.float64))
     offsets = offsets.to(dtype).expand(local_rotations.shape[:-3] + (NUM_JOINTS, 3))
-    world_rot = [local_rotations[..., 0, :, :]]
-    positions = [root_translation.to(dtype)]
+    # one level of the tree at a time (its joints are contiguous, their parents all on
+    # the level above): 7 batched steps instead of 21 per-joint ones, the same products
+    world_rot = [local_rotations[..., :1, :, :]]
+    positions = [root_translation.to(dtype)[..., None, :]]
+    for (a, b), parents in _LEVELS:
+        parent_rot = _take(world_rot[-1], parents, -3)
+        world_rot.append(parent_rot @ local_rotations[..., a:b, :, :])
+        positions.append(_take(positions[-1], parents, -2) + (parent_rot @ offsets[..., a:b, :, None])[..., 0])
+    return torch.cat(positions, dim=-2), torch.cat(world_rot, dim=-3)
+
+
+def _take(x: torch.Tensor, where, dim: int) -> torch.Tensor:
+    """x's entries ``where`` (a slice, one index to repeat, or a list) along ``dim``: a
+    view where it can be one (fancy indexing's backward is a scatter: slower)."""
+    if isinstance(where, slice):
+        return x.narrow(dim, where.start, where.stop - where.start)
+    if isinstance(where, tuple):
+        index, count = where
+        shape = list(x.shape)
+        shape[dim] = count
+        return x.narrow(dim, index, 1).expand(shape)
+    return x.index_select(dim, torch.tensor(where))
+
+
+def _places(indices: list[int]):
+    """A list of places as a slice where they run on, (index, count) where they repeat one."""
+    if len(set(indices)) == 1:
+        return indices[0], len(indices)
+    if indices == list(range(indices[0], indices[0] + len(indices))):
+        return slice(indices[0], indices[0] + len(indices))
+    return indices
+
+
+def _tree_levels() -> tuple:
+    """((first, stop) joints of each level below the root, their parents' places on the
+    level above: ``_places``); the joints are numbered level by level."""
+    depth = [0] * NUM_JOINTS
     for j in range(1, NUM_JOINTS):
-        p = PARENTS[j]
-        world_rot.append(world_rot[p] @ local_rotations[..., j, :, :])
-        positions.append(positions[p] + (world_rot[p] @ offsets[..., j, :, None])[..., 0])
-    return torch.stack(positions, dim=-2), torch.stack(world_rot, dim=-3)
+        depth[j] = depth[PARENTS[j]] + 1
+    assert depth == sorted(depth), "joints are numbered level by level"
+    levels, start = [], 1
+    for d in range(1, max(depth) + 1):
+        stop = depth.index(d + 1) if d + 1 in depth else NUM_JOINTS
+        above = [j for j in range(NUM_JOINTS) if depth[j] == d - 1]
+        levels.append(((start, stop), _places([above.index(PARENTS[j]) for j in range(start, stop)])))
+        start = stop
+    return tuple(levels)
+
+
+_LEVELS = _tree_levels()
 
 
 _REFLECT_X = np.diag([-1.0, 1.0, 1.0])

@@ -108,10 +108,18 @@ def seat_offsets_per_frame(points: np.ndarray, tops: np.ndarray, tree: scipy.spa
     dz = np.where(found, tops[np.minimum(idx, len(tops) - 1), 2] - flat[:, 2, None], np.inf)
     dz[(dz > UP_M) | (dz < -DOWN_M)] = np.inf
     nearest = np.take_along_axis(dz, np.argmin(np.abs(dz), axis=1)[:, None], axis=1)[:, 0].reshape(frames, count)
-    for f in range(frames):
-        offsets = nearest[f][np.isfinite(nearest[f])]
-        if len(offsets) >= MIN_COVER * count and len(offsets):
-            out[f] = np.percentile(offsets, PERCENTILE)
+    # each frame's PERCENTILE of its finite offsets (numpy's linear rule), all frames at once
+    found = np.isfinite(nearest)
+    n = found.sum(1)
+    ranked = np.sort(np.where(found, nearest, np.inf), axis=1)
+    where = PERCENTILE / 100.0 * np.maximum(n - 1, 0)
+    lo = np.floor(where).astype(np.int64)
+    hi = np.minimum(lo + 1, np.maximum(n - 1, 0))
+    rows = np.arange(frames)
+    low, high = ranked[rows, lo], ranked[rows, hi]
+    covered = (n >= MIN_COVER * count) & (n > 0)   # (uncovered rows may hold inf)
+    c = covered
+    out[c] = np.where(hi[c] > lo[c], low[c] + (high[c] - low[c]) * (where[c] - lo[c]), low[c])
     return out
 
 

@@ -63,9 +63,12 @@ def _aligned(quat: np.ndarray) -> np.ndarray:
     """(..., F, J, 4) -> the same rotations, each frame's sign flipped to lie on its
     predecessor's side (q and -q are one rotation; the filter needs them continuous)."""
     q = np.array(quat, dtype=np.float64)
-    for t in range(1, q.shape[-3]):
-        flip = np.sum(q[..., t, :, :] * q[..., t - 1, :, :], axis=-1) < 0
-        q[..., t, :, :][flip] *= -1.0
+    if q.shape[-3] < 2:
+        return q
+    # frame t's sign is its predecessor's times the sign of their dot product (the same
+    # flips as turning each frame in turn, all frames at once)
+    turn = np.where(np.sum(q[..., 1:, :, :] * q[..., :-1, :, :], axis=-1) < 0, -1.0, 1.0)
+    q[..., 1:, :, :] *= np.cumprod(turn, axis=-2)[..., None]
     return q
 
 
