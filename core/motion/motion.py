@@ -54,9 +54,13 @@ class Motion:
             raise MotionFormatError("motion contains NaN or inf values")
         if not self.fps > 0:
             raise MotionFormatError(f"fps must be positive, got {self.fps}")
+        # the motion's own copies: what it computes from them is kept (below), so an array
+        # the caller goes on changing must not be its (nothing changes a motion's own)
+        rot, trans = rot.copy(), trans.copy()
         object.__setattr__(self, "rotations", rot)
         object.__setattr__(self, "root_translation", trans)
         object.__setattr__(self, "fps", float(self.fps))
+        object.__setattr__(self, "_kept", {})
 
     @classmethod
     def from_matrices(cls, local_rotations, root_translation, skeleton: Skeleton, fps: float = 30.0) -> "Motion":
@@ -72,16 +76,27 @@ class Motion:
         """Seconds covered by the frames (last instant minus first)."""
         return (self.num_frames - 1) / self.fps
 
+    def _kept_value(self, name: str, compute):
+        # computed once per motion (the generation path asks for the same matrices and
+        # joints of a candidate several times: ranking, finishing, keying)
+        if name not in self._kept:
+            self._kept[name] = compute()
+        return self._kept[name]
+
     def rotation_matrices(self) -> np.ndarray:
-        """(F, 22, 3, 3) float64 local rotation matrices."""
-        return matrix_from_quat(self.rotations)
+        """(F, 22, 3, 3) float64 local rotation matrices (a fresh copy: the caller's)."""
+        return self._kept_value("matrices", lambda: matrix_from_quat(self.rotations)).copy()
 
     def forward_kinematics(self) -> tuple[np.ndarray, np.ndarray]:
-        """World joint positions (F, 22, 3) and world rotations (F, 22, 3, 3), float64."""
-        pos, rot = forward_kinematics(
-            torch.from_numpy(self.rotation_matrices()), torch.from_numpy(self.root_translation), self.skeleton.offsets
-        )
-        return pos.numpy(), rot.numpy()
+        """World joint positions (F, 22, 3) and world rotations (F, 22, 3, 3), float64
+        (fresh copies)."""
+        def compute():
+            pos, rot = forward_kinematics(torch.from_numpy(self._kept_value("matrices", lambda: matrix_from_quat(
+                self.rotations))), torch.from_numpy(self.root_translation), self.skeleton.offsets)
+            return pos.numpy(), rot.numpy()
+
+        pos, rot = self._kept_value("kinematics", compute)
+        return pos.copy(), rot.copy()
 
     def joints(self) -> np.ndarray:
         """(F, 22, 3) float64 world joint positions."""
