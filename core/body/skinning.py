@@ -83,8 +83,12 @@ def linear_blend_skinning(
     flat = affine.reshape(-1, NUM_JOINTS, 12).permute(1, 0, 2).reshape(NUM_JOINTS, -1)
     blended = (w @ flat).reshape(w.shape[0], -1, 12).permute(1, 0, 2).reshape(batch + (w.shape[0], 3, 4))
     x = rest_vertices.to(dtype)
-    # Elementwise rather than a batch of 3x3 matmuls (much faster on a CPU).
-    return (blended[..., :3] * x[..., None, :]).sum(-1) + blended[..., 3]
+    # Column by column, R x + t = R[:, 0] x0 + R[:, 1] x1 + R[:, 2] x2 + t: neither a batch
+    # of 3x3 matmuls nor a (..., V, 3, 3) product to sum (both several times slower on a CPU)
+    out = blended[..., 0] * x[..., 0:1]
+    for k in (1, 2):
+        out = out + blended[..., k] * x[..., k:k + 1]
+    return out + blended[..., 3]
 
 
 def skin(
