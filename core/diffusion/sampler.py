@@ -59,7 +59,9 @@ class SampleResult:
 
 
 def _check_finite(x: torch.Tensor, what: str, step: int) -> None:
-    if not torch.isfinite(x).all():
+    # a sum is NaN or inf where any element is (or where finite ones overflow it, which
+    # is as broken): one reduction instead of a full boolean copy
+    if not bool(torch.isfinite(x.sum())):
         raise SamplerError(
             f"the sampler produced NaN or inf in {what} at diffusion step {step}; "
             "lower the guidance strength, or check the weights file"
