@@ -29,7 +29,9 @@ import torch
 
 
 @functools.lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=8)
 def _cosine_alphas_cumprod(k: int, s: float, max_beta: float) -> torch.Tensor:
+    # kept: every sampler step reads it (1 ms of Python to rebuild); callers must not change it
     def f(t):
         return math.cos((t / k + s) / (1 + s) * math.pi / 2) ** 2
 
