@@ -91,10 +91,12 @@ def smooth_arrays(rotations: np.ndarray, root: np.ndarray, fps: float,
     smooth_root = np.moveaxis(gaussian_filter_time(np.moveaxis(root, 1, 0), sigma), 0, 1)
     first_w, last_w = _end_weights(frames, int(round(config.end_s * fps)))
     for end, weight in ((0, first_w), (-1, last_w)):
-        # the rotation that takes the smoothed end pose back to the original, per joint
+        # the rotation that takes the smoothed end pose back to the original, per joint,
+        # applied where its weight is not 0 (elsewhere it is the identity: the same values)
         delta = axis_angle_from_quat(quat_multiply(quat[:, end], _conjugate(smooth[:, end])))       # (B, J, 3)
-        correction = quat_from_axis_angle(weight[None, :, None, None] * delta[:, None])             # (B, F, J, 4)
-        smooth = quat_multiply(correction, smooth)
+        near = np.flatnonzero(weight > 0)
+        correction = quat_from_axis_angle(weight[near][None, :, None, None] * delta[:, None])      # (B, n, J, 4)
+        smooth[:, near] = quat_multiply(correction, smooth[:, near])
         smooth_root = smooth_root + weight[None, :, None] * (root[:, end] - smooth_root[:, end])[:, None]
     smooth /= np.linalg.norm(smooth, axis=-1, keepdims=True)
     # the ends exactly as they were (the corrections above agree to rounding)
