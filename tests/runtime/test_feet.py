@@ -35,7 +35,8 @@ def generated(action: str) -> Motion:
 
     torch.set_num_threads(1)
     models = load_models(action)
-    models = replace(models, settings=replace(models.settings, steps=10, guidance_iterations=5, field_gradient="exact"))
+    models = replace(models, settings=replace(models.settings, steps=10, guidance_iterations=5, field_gradient="exact",
+                                                           guidance_max_step=1000))
     obj = make_object("chair" if action == "sit" else "box", 3)
     v = np.asarray(obj.vertices) + [0.4, 2.2, 0.0]
     res = generate_interaction(GenerationRequest(action, v, obj.faces, start_xy=(0.0, -0.3), num_samples=4, seed=2,
