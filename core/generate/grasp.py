@@ -10,8 +10,18 @@ palm), the correction faded in over the last ``fade_s`` with a smootherstep, so 
 keeps the path it took and lands where it was going. Each arm follows by two-bone IK
 (shoulder fixed, the elbow kept in its bending plane, the hand keeping its orientation,
 as the legs in ``feet.py``). A wrist farther than ``reach_m`` was not reaching for the
-object and stays where it is, and no wrist is moved down (a hand pushed down onto a
-12 cm parcel put its fingers through the floor: the floor's pass has already run).
+object and stays where it is, and no wrist is moved down below ``low_m`` (a hand pushed
+down onto a 12 cm parcel put its fingers through the floor: the floor's pass has already
+run; over a stool's seat or a box's top a hand hovering a few cm up is put on it).
+
+Both hands hold the object from opposite sides (``core.generate.hands``' test, the lift
+measure's): where both wrists reach for it but their nearest surface points lie on one
+side (measured on 60 library lifts, 2026-12-18: 8 of the 9 that missed had both wrists
+on the object, side by side on a table's near edge or a stool's seat), they are moved
+to the nearest pair of surface points, each within ``regrip_m`` of its wrist, that lie
+on opposite sides of the object's vertical axis by at least ``opposite_m2`` (the product
+of their horizontal offsets from it, m^2): hands spread along a table's edge, or moved
+to a stool's two sides.
 """
 
 from __future__ import annotations
@@ -23,8 +33,9 @@ import scipy.spatial
 import torch
 
 from core.generate.feet import local_from_world, smootherstep, two_bone_ik
+from core.generate.hands import wrist_terms
 from core.motion.motion import Motion
-from core.generate.collision import object_points
+from core.objects.point_cloud import face_areas, points_from_barycentric, sample_surface
 from core.rotations import quat_from_matrix
 from core.skeleton import JOINT_INDEX, forward_kinematics
 
@@ -41,21 +52,73 @@ class GraspConfig:
     reach_m: float = 0.20
     gap_m: float = 0.03
     fade_s: float = 0.6
+    low_m: float = 0.25
+    regrip_m: float = 0.30
+    opposite_m2: float = 0.004
 
 
-def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = GraspConfig()) -> np.ndarray:
-    """(2, 3) last-frame wrists, (P, 3) surface samples -> (2, 3) where each wrist should
-    end (NaN: it stays)."""
+def surface_samples(vertices: np.ndarray, faces: np.ndarray, count: int = POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """(count, 3) the object's surface samples (``collision.object_points``' own) and
+    (count, 3) their faces' unit normals, turned away from the object's box centre."""
+    v, f = np.asarray(vertices, np.float64), np.asarray(faces)
+    face, bary = sample_surface(face_areas(v, f), count, seed=0)
+    points = points_from_barycentric(v, f, face, bary).astype(np.float32).astype(np.float64)
+    tri = v[f[face]]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
+    centre = 0.5 * (v.min(0) + v.max(0))
+    normal *= np.where(np.sum(normal * (points - centre), -1) < 0, -1.0, 1.0)[:, None]
+    return points, normal
+
+
+def _target(wrist: np.ndarray, surface: np.ndarray, config: GraspConfig,
+            normals: np.ndarray | None = None) -> np.ndarray:
+    """(3,) a wrist, (n, 3) surface points -> (n, 3) where the wrist ends for each: the
+    point backed off by ``gap_m`` towards the wrist (or along ``normals`` (n, 3), for a hand
+    moved to another grip), never lower than the wrist or ``low_m`` (pushed down at a
+    flat parcel, the hand's fingers went through the floor: generalisation lifts,
+    2026-12-18)."""
+    away = wrist - surface if normals is None else normals
+    out = surface + config.gap_m * away / np.maximum(np.linalg.norm(away, axis=-1, keepdims=True), 1e-12)
+    out[:, 2] = np.maximum(out[:, 2], min(float(wrist[2]), config.low_m))
+    return out
+
+
+def _opposite_pair(wrists: np.ndarray, points: np.ndarray, normals: np.ndarray,
+                   config: GraspConfig) -> np.ndarray | None:
+    """(2, 3) the targets nearest the two wrists (summed squares) that hold the object
+    from opposite sides (module docstring), each from a surface sample within
+    ``regrip_m`` of its wrist; None where there is no such pair."""
+    centre = 0.5 * (points.min(0) + points.max(0))
+    targets = []
+    for w in wrists:
+        near = np.linalg.norm(points - w, axis=-1) <= config.regrip_m
+        if not near.any():
+            return None
+        targets.append(_target(w, points[near], config, normals[near]))
+    off = [t[:, :2] - centre[:2] for t in targets]
+    cost = (np.sum((targets[0] - wrists[0]) ** 2, -1)[:, None]
+            + np.sum((targets[1] - wrists[1]) ** 2, -1)[None, :])
+    cost = np.where(off[0] @ off[1].T <= -config.opposite_m2, cost, np.inf)   # (n0, n1)
+    i, j = np.unravel_index(np.argmin(cost), cost.shape)
+    return np.stack([targets[0][i], targets[1][j]]) if np.isfinite(cost[i, j]) else None
+
+
+def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = GraspConfig(),
+                  normals: np.ndarray | None = None) -> np.ndarray:
+    """(2, 3) last-frame wrists, (P, 3) surface samples (and their outward normals, for
+    moving the hands to opposite sides) -> (2, 3) where each wrist should end (NaN: it
+    stays)."""
     tree = scipy.spatial.cKDTree(points)
     dist, idx = tree.query(wrists)
+    if normals is not None and (dist <= config.reach_m).all() and not wrist_terms(points[idx][None], points)[1][0]:
+        pair = _opposite_pair(wrists, points, normals, config)
+        if pair is not None:
+            return pair
     out = np.full((2, 3), np.nan)
     for k in range(2):
         if config.gap_m < dist[k] <= config.reach_m:
-            nearest = points[idx[k]]
-            out[k] = nearest + config.gap_m * (wrists[k] - nearest) / dist[k]
-            # never lower: pushed down at a flat parcel, the hand's fingers went through
-            # the floor (generalisation lifts, 2026-12-18); sideways or up only
-            out[k, 2] = max(out[k, 2], wrists[k, 2])
+            out[k] = _target(wrists[k], points[idx[k]][None], config)[0]
     return out
 
 
@@ -70,7 +133,7 @@ def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray 
     for the feet); default the motion's own."""
     if motion.num_frames < 2 or vertices is None or faces is None or len(faces) == 0:
         return motion
-    points = object_points(np.asarray(vertices, np.float64), np.asarray(faces), POINTS)
+    points, normals = surface_samples(vertices, faces)
     if offsets is None and root is None:
         joints, world_rot = motion.forward_kinematics()
     else:
@@ -79,7 +142,7 @@ def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray 
             torch.from_numpy(np.asarray(motion.root_translation if root is None else root, np.float64)),
             np.asarray(motion.skeleton.offsets if offsets is None else offsets, np.float64))
         joints, world_rot = joints.numpy(), world_rot.numpy()
-    targets = wrist_targets(joints[-1, [a[2] for a in ARMS]], points, config)
+    targets = wrist_targets(joints[-1, [a[2] for a in ARMS]], points, config, normals)
     if np.isnan(targets).all():
         return motion
     frames = motion.num_frames

@@ -99,3 +99,41 @@ def test_a_wrist_is_never_moved_down():
     points = np.array([[0.0, 0.0, 0.0]])
     got = wrist_targets(np.array([[0.0, 0.08, 0.06], [0.0, 0.0, 0.5]]), points)
     assert got[0, 2] >= 0.06 - 1e-12 and got[0, 1] < 0.08
+
+
+def _surface(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    from core.generate.grasp import surface_samples
+
+    return surface_samples(np.asarray(mesh.vertices), np.asarray(mesh.faces))
+
+
+def test_hands_side_by_side_on_a_table_edge_are_spread_to_hold_it_from_opposite_sides():
+    """Both wrists on a table's near edge 25 cm apart (as 8 of 9 missed library lifts had
+    them): the targets hold it from opposite sides of its vertical axis, each within
+    ``regrip_m`` of its wrist, 3 cm off the surface."""
+    from core.generate.hands import wrist_terms
+
+    table = trimesh.creation.box(extents=(1.0, 0.6, 0.05))
+    table.apply_translation([0.0, 0.0, 0.725])
+    points, normals = _surface(table)
+    hands = np.array([[-0.125, -0.33, 0.74], [0.125, -0.33, 0.74]])   # left, right at the near edge
+    assert not wrist_terms(points[[np.argmin(np.linalg.norm(points - w, axis=-1)) for w in hands]][None], points)[1][0]
+    got = wrist_targets(hands, points, normals=normals)
+    assert np.isfinite(got).all()
+    assert wrist_terms(got[None], points)[1][0]                           # opposite sides now
+    assert (np.linalg.norm(got - hands, axis=-1) <= GraspConfig().regrip_m + 0.03).all()
+    assert got[0, 0] < hands[0, 0] and got[1, 0] > hands[1, 0]            # spread apart, each its own way
+    gaps = np.abs(trimesh.proximity.signed_distance(table, got))
+    np.testing.assert_allclose(gaps, 0.03, atol=0.01)
+
+
+def test_a_hand_hovering_over_a_stool_is_put_on_it_but_none_goes_below_the_low_height():
+    stool = trimesh.creation.box(extents=(0.35, 0.35, 0.65))
+    stool.apply_translation([0.0, 0.0, 0.325])
+    points, normals = _surface(stool)
+    over = np.array([[-0.19, 0.0, 0.75], [0.19, 0.0, 0.75]])   # 10 cm over the seat's two sides
+    got = wrist_targets(over, points, normals=normals)
+    assert (got[:, 2] < 0.70).all()                             # lowered onto it
+    low = np.array([[-0.25, 0.0, 0.10], [0.25, 0.0, 0.12]])    # down by its legs: not lowered further
+    got = wrist_targets(low, points, normals=normals)
+    assert (got[:, 2] >= low[:, 2] - 1e-9).all()
