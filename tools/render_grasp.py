@@ -2,7 +2,7 @@
 character (Clean Up Feet on, the add-on's default) at four objects (a box, a suitcase, a
 stool, a table), from the front-side (beyond the object) at hand height and from above.
 
-    python tools/render_grasp.py [--out docs/lift_grasp.png] [--seed 0]
+    python tools/render_grasp.py [--out docs/lift_grasp.png] [--seed 0] [--objects KIND:VARIANT ...]
 
 Two rows of four tiles (front-side, above); run it on two versions of the code and stack
 the sheets with ``tools/render_seat_side.py --stack A.png B.png --out C.png``.
@@ -26,7 +26,10 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=REPO / "docs" / "lift_grasp.png")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--objects", nargs="+", default=[f"{k}:{v}" for k, v in OBJECTS],
+                   help="library objects as KIND:VARIANT (default: a box, a suitcase, a stool, a table)")
     args = p.parse_args(argv)
+    objects = [(o.split(":")[0], int(o.split(":")[1])) for o in args.objects]
     sys.path.insert(0, str(REPO / "tools"))
     import bpy
 
@@ -37,7 +40,7 @@ def main(argv=None) -> int:
     bpy.ops.nifty.add_character()
     rig = bpy.context.object
     side, top = [], []
-    for kind, variant in OBJECTS:
+    for kind, variant in objects:
         for o in [o for o in bpy.data.objects if o.type in ("MESH", "CAMERA") and o.parent is None]:
             bpy.data.objects.remove(o, do_unlink=True)
         obj, _ = add_library_object(bpy.context, kind, variant, (0.0, 2.5, 0.0), math.pi)
