@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.spatial
+import torch
 
 from core.body.skinning import skin
 from core.body.template import DEFAULT_SHAPE, load_body_shape
@@ -102,10 +103,12 @@ def seat_offsets_per_frame(points: np.ndarray, tops: np.ndarray, tree: scipy.spa
     tree = tree or scipy.spatial.cKDTree(tops[:, :2])
     flat = points.reshape(-1, 3)
     k = min(NEIGHBOURS, len(tops))
-    dist, idx = tree.query(flat[:, :2], k=k, distance_upper_bound=RADIUS_M)
-    dist, idx = dist.reshape(len(flat), k), idx.reshape(len(flat), k)
-    found = np.isfinite(dist)
-    dz = np.where(found, tops[np.minimum(idx, len(tops) - 1), 2] - flat[:, 2, None], np.inf)
+    # the finishing's largest query (64 neighbours of every buttock vertex in every frame
+    # of the sit): on as many threads as torch was given (the same result)
+    _, idx = tree.query(flat[:, :2], k=k, distance_upper_bound=RADIUS_M, workers=max(1, torch.get_num_threads()))
+    idx = idx.reshape(len(flat), k)
+    # a neighbour not found has the index len(tops): its height reads inf
+    dz = np.append(tops[:, 2], np.inf)[idx] - flat[:, 2, None]
     dz[(dz > UP_M) | (dz < -DOWN_M)] = np.inf
     nearest = np.take_along_axis(dz, np.argmin(np.abs(dz), axis=1)[:, None], axis=1)[:, 0].reshape(frames, count)
     # each frame's PERCENTILE of its finite offsets (numpy's linear rule), all frames at once
