@@ -47,7 +47,11 @@ LEGS = tuple(tuple(JOINT_INDEX[f"{side}_{j}"] for j in ("hip", "knee", "ankle", 
 KNEE_FORWARD = np.array([0.0, 1.0, 0.0])  # our T-pose faces +Y: a knee bends that way
 SOLE_BAND_M = 0.015      # rest vertices this close to the foot's lowest are its sole
 UPPER_STRIDE = 2         # every 2nd vertex of the body above the feet checked against the floor
-NEAR_FLOOR_M = 0.15      # ... in the frames where a joint other than the feet's is this low
+# ... in the frames where a joint other than the feet's is this low: the hand reaches
+# ~20 cm past the wrist joint (no finger joints), so a wrist 16-25 cm up can put the
+# fingers through the floor (measured: 12 cm flat parcels keyed, fingers 2.4-3.1 cm under it
+# with 15 cm here)
+NEAR_FLOOR_M = 0.25
 FOOT_WEIGHT = 0.5        # ... and at least this much skinned to the foot's ankle and toe
 # the body above the feet is kept this far over the floor: a character's hands are not
 # the motion body's (measured on the default character's keyed lifts of 12 cm parcels:
@@ -125,7 +129,8 @@ def upper_body_low(local_rotations: np.ndarray, root: np.ndarray, skeleton: Skel
     """(F,) the lowest point of the body above the feet (hands, knees, shins, the rest;
     every ``UPPER_STRIDE``-th vertex) per frame; only frames with a joint other than the
     feet's within ``NEAR_FLOOR_M`` of the floor are skinned (the others get that joint's
-    height: no vertex of a limb lies far below its joints). ``joints``: (F, 22, 3) world
+    height: no vertex lies farther than that below its nearest joint, the hand's fingers
+    below the wrist included). ``joints``: (F, 22, 3) world
     positions if known."""
     if joints is None:
         joints, _ = Motion(quat_from_matrix(local_rotations), root, skeleton).forward_kinematics()
