@@ -75,9 +75,9 @@ def _target(wrist: np.ndarray, surface: np.ndarray, config: GraspConfig,
             normals: np.ndarray | None = None) -> np.ndarray:
     """(3,) a wrist, (n, 3) surface points -> (n, 3) where the wrist ends for each: the
     point backed off by ``gap_m`` towards the wrist (or along ``normals`` (n, 3), for a hand
-    moved to another grip), never lower than the wrist or ``low_m`` (pushed down at a
-    flat parcel, the hand's fingers went through the floor: generalisation lifts,
-    2026-12-18)."""
+    moved to another grip), and not below the wrist's own height where that is under
+    ``low_m``, nor below ``low_m`` otherwise (pushed down at a flat parcel, the hand's
+    fingers went through the floor: generalisation lifts, 2026-12-18)."""
     away = wrist - surface if normals is None else normals
     out = surface + config.gap_m * away / np.maximum(np.linalg.norm(away, axis=-1, keepdims=True), 1e-12)
     out[:, 2] = np.maximum(out[:, 2], min(float(wrist[2]), config.low_m))
