@@ -16,6 +16,12 @@ This pass reads the seat from the mesh, not from the model:
   Per vertex the nearest top within ``UP_M`` above it (a body sunk through a table's
   top) or ``DOWN_M`` below it (a body hovering over a low stool); per frame the lift is
   the ``PERCENTILE``-th of those (a vertex over the seat's edge does not decide).
+* **Only tops open to the air**: a top with another top straight above it (within
+  ``STACK_RADIUS_M`` horizontally, ``STACK_MIN_M`` to ``STACK_MAX_M`` higher: steeper
+  than any up-facing face can rise) is a face hidden inside the object, such as the top
+  of an armchair's base under its cushion (the library's armchairs are boxes that
+  overlap, as many modelled chairs are): on 100 keyed library sits (2026-12-18, night)
+  an armchair ended with the buttocks on such a face, 8 cm down in the cushion.
 * **When**: from the sit's onset (the last frame the pelvis is within ``ONSET_DROP_M`` of
   its first height) to the end, the last frame's lift eased in (smoothstep), and in no
   frame of that window less than that frame's own depth into the seat (the body never
@@ -53,6 +59,9 @@ MIN_COVER = 0.2       # a seat is under the buttocks when at least this share ha
 ONSET_DROP_M = 0.03   # the sit starts when the pelvis leaves its first height by this much
 UP = 0.7              # a face whose normal's z is over this faces up
 TOP_POINTS = 6000
+STACK_RADIUS_M = 0.015   # a top this close (horizontally) under another ...
+STACK_MIN_M = 0.02       # ... and this much lower (more than a 45-degree face rises over 1.5 cm) ...
+STACK_MAX_M = 0.15       # ... but no more (a footrest under a seat is open to the air) is hidden
 SMOOTH_FRAMES = 5
 MAX_RISE_M = 0.02     # the pelvis is never lifted more than this over the motion's highest or final height
 NEIGHBOURS = 64       # up-facing samples looked at per point (the nearest; within 2 mm of all of them, measured)
@@ -96,11 +105,16 @@ def seat_offsets_per_frame(points: np.ndarray, tops: np.ndarray, tree: scipy.spa
     is under a frame's points. Per point, the up-facing samples within ``RADIUS_M``
     horizontally (the ``NEIGHBOURS`` nearest: the samples lie ~1 cm apart) whose height
     over it lies in [-``DOWN_M``, ``UP_M``]; the nearest of those in height decides."""
+    if len(tops) == 0 or points.shape[1] == 0:
+        return np.full(points.shape[0], np.nan)
+    nearest, _ = _nearest_tops(points, tops, tree or scipy.spatial.cKDTree(tops[:, :2]))
+    return _frame_percentile(nearest)
+
+
+def _nearest_tops(points: np.ndarray, tops: np.ndarray, tree: scipy.spatial.cKDTree) -> tuple[np.ndarray, np.ndarray]:
+    """points (F, S, 3) -> ((F, S) the offset to each point's top, inf where none; (F, S)
+    that top's index, len(tops) where none): see ``seat_offsets_per_frame``."""
     frames, count = points.shape[:2]
-    out = np.full(frames, np.nan)
-    if len(tops) == 0 or count == 0:
-        return out
-    tree = tree or scipy.spatial.cKDTree(tops[:, :2])
     flat = points.reshape(-1, 3)
     k = min(NEIGHBOURS, len(tops))
     # the finishing's largest query (64 neighbours of every buttock vertex in every frame
@@ -110,8 +124,17 @@ def seat_offsets_per_frame(points: np.ndarray, tops: np.ndarray, tree: scipy.spa
     # a neighbour not found has the index len(tops): its height reads inf
     dz = np.append(tops[:, 2], np.inf)[idx] - flat[:, 2, None]
     dz[(dz > UP_M) | (dz < -DOWN_M)] = np.inf
-    nearest = np.take_along_axis(dz, np.argmin(np.abs(dz), axis=1)[:, None], axis=1)[:, 0].reshape(frames, count)
-    # each frame's PERCENTILE of its finite offsets (numpy's linear rule), all frames at once
+    pick = np.argmin(np.abs(dz), axis=1)[:, None]
+    nearest = np.take_along_axis(dz, pick, axis=1)[:, 0]
+    chosen = np.where(np.isfinite(nearest), np.take_along_axis(idx, pick, axis=1)[:, 0], len(tops))
+    return nearest.reshape(frames, count), chosen.reshape(frames, count)
+
+
+def _frame_percentile(nearest: np.ndarray) -> np.ndarray:
+    """(F, S) offsets (inf: none) -> (F,) each frame's PERCENTILE of its finite ones
+    (numpy's linear rule), NaN where under ``MIN_COVER`` of the points have one."""
+    frames, count = nearest.shape
+    out = np.full(frames, np.nan)
     found = np.isfinite(nearest)
     n = found.sum(1)
     ranked = np.sort(np.where(found, nearest, np.inf), axis=1)
@@ -120,10 +143,21 @@ def seat_offsets_per_frame(points: np.ndarray, tops: np.ndarray, tree: scipy.spa
     hi = np.minimum(lo + 1, np.maximum(n - 1, 0))
     rows = np.arange(frames)
     low, high = ranked[rows, lo], ranked[rows, hi]
-    covered = (n >= MIN_COVER * count) & (n > 0)   # (uncovered rows may hold inf)
-    c = covered
+    c = (n >= MIN_COVER * count) & (n > 0)   # (the other rows may hold inf)
     out[c] = np.where(hi[c] > lo[c], low[c] + (high[c] - low[c]) * (where[c] - lo[c]), low[c])
     return out
+
+
+def hidden_tops(tops: np.ndarray, which: np.ndarray, tree: scipy.spatial.cKDTree) -> np.ndarray:
+    """(T, 3) up-facing samples (``tree`` on their x, y), (n,) indices -> (n,) True where
+    that top has another top straight above it (module docstring): a face hidden inside
+    the object."""
+    if len(which) == 0:
+        return np.zeros(0, dtype=bool)
+    k = min(16, len(tops))
+    _, idx = tree.query(tops[which, :2], k=k, distance_upper_bound=STACK_RADIUS_M)
+    above = np.append(tops[:, 2], -np.inf)[idx.reshape(len(which), k)] - tops[which, 2, None]
+    return ((above > STACK_MIN_M) & (above < STACK_MAX_M)).any(1)
 
 
 def sit_onset(motion: Motion) -> int:
@@ -147,7 +181,20 @@ def seat_lift(motion: Motion, vertices: np.ndarray, faces: np.ndarray) -> np.nda
     points, _ = skin(rest, weights, rest_joints, motion.rotation_matrices()[window], motion.root_translation[window])
     points = points.numpy()
     tree = scipy.spatial.cKDTree(tops[:, :2])
-    depth = seat_offsets_per_frame(points, tops, tree)
+    nearest, chosen = _nearest_tops(points, tops, tree)
+    # a top the buttocks found that lies hidden inside the object: those tops are dropped
+    # (every one of them that lies within reach of the buttocks) and the search run again
+    used = np.unique(chosen[chosen < len(tops)])
+    if hidden_tops(tops, used, tree).any():
+        lo = points[..., :2].reshape(-1, 2).min(0) - RADIUS_M
+        hi = points[..., :2].reshape(-1, 2).max(0) + RADIUS_M
+        near = np.flatnonzero(np.all((tops[:, :2] >= lo) & (tops[:, :2] <= hi), axis=1))
+        tops = np.delete(tops, near[hidden_tops(tops, near, tree)], axis=0)
+        if len(tops) == 0:
+            return lift
+        tree = scipy.spatial.cKDTree(tops[:, :2])
+        nearest, _ = _nearest_tops(points, tops, tree)
+    depth = _frame_percentile(nearest)
     final = depth[-1]
     if not np.isfinite(final):
         return lift

@@ -137,6 +137,40 @@ def test_a_body_sunk_into_its_seat_is_put_on_it_and_a_hovering_one_lowered():
                           finish_feet(lift).motion.root_translation[:, 2])
 
 
+def test_a_seat_made_of_overlapping_boxes_is_sat_on_its_top_not_on_a_face_hidden_inside():
+    """An armchair-like seat: a cushion box overlapping a base box whose top lies 8 cm
+    inside the cushion (the library's armchairs are built so, as many modelled chairs
+    are). A body sunk 9 cm into the cushion ends on the cushion's top: before the hidden
+    tops were dropped it stopped on the base's top, 8 cm down in the cushion."""
+    import trimesh
+
+    from core.generate.seat import hidden_tops
+
+    m = finish_motion(generated("sit"), "sit", *_object_of("sit")).motion
+    rest, weights, joints = buttock_points(m.skeleton)
+    from core.body.skinning import skin
+
+    points, _ = skin(rest, weights, joints, m.rotation_matrices()[-1], m.root_translation[-1])
+    centre = points.numpy().mean(0)
+    bottom = float(points.numpy()[:, 2].min())
+    top = bottom + 0.09                                   # the cushion's top: the body 9 cm in
+    base = trimesh.creation.box(extents=(0.6, 0.6, top - 0.08))
+    base.apply_translation([centre[0], centre[1], (top - 0.08) / 2])
+    cushion = trimesh.creation.box(extents=(0.56, 0.56, 0.12))
+    cushion.apply_translation([centre[0], centre[1], top - 0.06])
+    chair = trimesh.util.concatenate([base, cushion])
+    v, f = np.asarray(chair.vertices), np.asarray(chair.faces)
+    tops = up_facing_points(v, f)
+    hidden = tops[:, 2] < top - 0.01
+    assert hidden.any()
+    import scipy.spatial
+
+    flagged = hidden_tops(tops, np.arange(len(tops)), scipy.spatial.cKDTree(tops[:, :2]))
+    assert flagged[hidden].mean() > 0.9 and not flagged[~hidden].any()
+    out = finish_motion(m, "sit", v, f, settle_seat=True)
+    assert abs(_buttocks_over_seat(out.motion, tops[~hidden])) < 0.005
+
+
 def test_a_body_through_a_tall_seat_is_lifted_on_top_of_it():
     """A sit that ends 25 cm through a bar-stool-height seat (the model's chair height on a
     tall seat) ends on the seat's top, and on no frame of the way down is it deeper in
