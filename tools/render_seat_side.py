@@ -3,6 +3,7 @@ NIFTY character (Clean Up Feet on, as the add-on's default) on four seats of ris
 height (a chair, a low stool, a bar stool, a table), seen side on at seat level.
 
     python tools/render_seat_side.py [--out docs/seat_side.png] [--seed 0] [--before-end N]
+        [--seats KIND:VARIANT ...]
 
 One row of four tiles; run it on two versions of the code and stack the rows for a
 before/after sheet (``--stack A.png B.png --out C.png``).
@@ -28,7 +29,10 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--before-end", type=int, default=0, help="render this many frames before the last (the way down)")
     p.add_argument("--stack", nargs="+", type=Path, default=None, help="stack these rows (PNG) into --out")
+    p.add_argument("--seats", nargs="+", default=[f"{k}:{v}" for k, v in SEATS],
+                   help="library seats as KIND:VARIANT (default: a chair, a low stool, a bar stool, a table)")
     args = p.parse_args(argv)
+    seats = [(o.split(":")[0], int(o.split(":")[1])) for o in args.seats]
     sys.path.insert(0, str(REPO / "tools"))
     import bpy
 
@@ -50,7 +54,7 @@ def main(argv=None) -> int:
     bpy.ops.nifty.add_character()
     rig = bpy.context.object
     tiles = []
-    for kind, variant in SEATS:
+    for kind, variant in seats:
         for o in [o for o in bpy.data.objects if o.type in ("MESH", "CAMERA") and o.parent is None]:
             bpy.data.objects.remove(o, do_unlink=True)
         obj, _ = add_library_object(bpy.context, kind, variant, (0.0, 2.5, 0.0), math.pi)
