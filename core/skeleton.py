@@ -152,7 +152,7 @@ def forward_kinematics(
 
 
 def _take(x: torch.Tensor, where, dim: int) -> torch.Tensor:
-    """x's entries ``where`` (a slice, one index to repeat, or a list) along ``dim``: a
+    """x's entries ``where`` (a slice, one index to repeat, or an index tensor) along ``dim``: a
     view where it can be one (fancy indexing's backward is a scatter: slower)."""
     if isinstance(where, slice):
         return x.narrow(dim, where.start, where.stop - where.start)
@@ -161,16 +161,17 @@ def _take(x: torch.Tensor, where, dim: int) -> torch.Tensor:
         shape = list(x.shape)
         shape[dim] = count
         return x.narrow(dim, index, 1).expand(shape)
-    return x.index_select(dim, torch.tensor(where))
+    return x.index_select(dim, where.to(x.device))
 
 
 def _places(indices: list[int]):
-    """A list of places as a slice where they run on, (index, count) where they repeat one."""
+    """A list of places as a slice where they run on, (index, count) where they repeat one,
+    else an index tensor (made once here, not in every forward kinematics)."""
     if len(set(indices)) == 1:
         return indices[0], len(indices)
     if indices == list(range(indices[0], indices[0] + len(indices))):
         return slice(indices[0], indices[0] + len(indices))
-    return indices
+    return torch.tensor(indices)
 
 
 def _tree_levels() -> tuple:

@@ -25,6 +25,14 @@ sys.path.insert(0, str(REPO))
 FRAMES = (1, 50, 100, 150)
 
 
+def library_object(text: str) -> tuple[str, int]:
+    """An argparse type: ``KIND:VARIANT`` (a library object, e.g. ``table:2``) -> (kind, variant)."""
+    kind, _, variant = text.partition(":")
+    if not kind or not variant.lstrip("-").isdigit():
+        raise argparse.ArgumentTypeError(f"{text!r}: give a library object as KIND:VARIANT, e.g. table:2")
+    return kind, int(variant)
+
+
 def _scene(bpy, fps=30, resolution=(480, 480)):
     """An empty factory scene with the add-on registered and Workbench set up. Call it
     once per process (a second factory reset in the same bpy process hung here)."""

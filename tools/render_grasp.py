@@ -23,14 +23,15 @@ OBJECTS = (("box", 0), ("suitcase", 1), ("stool_low_square", 2), ("table", 3))
 
 
 def main(argv=None) -> int:
+    sys.path.insert(0, str(REPO / "tools"))
+    from render_demo import library_object
+
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=REPO / "docs" / "lift_grasp.png")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--objects", nargs="+", default=[f"{k}:{v}" for k, v in OBJECTS],
+    p.add_argument("--objects", nargs="+", type=library_object, default=list(OBJECTS),
                    help="library objects as KIND:VARIANT (default: a box, a suitcase, a stool, a table)")
     args = p.parse_args(argv)
-    objects = [(o.split(":")[0], int(o.split(":")[1])) for o in args.objects]
-    sys.path.insert(0, str(REPO / "tools"))
     import bpy
 
     from render_demo import _camera, _scene, generate_on, render_frames, write_png
@@ -40,7 +41,7 @@ def main(argv=None) -> int:
     bpy.ops.nifty.add_character()
     rig = bpy.context.object
     side, top = [], []
-    for kind, variant in objects:
+    for kind, variant in args.objects:
         for o in [o for o in bpy.data.objects if o.type in ("MESH", "CAMERA") and o.parent is None]:
             bpy.data.objects.remove(o, do_unlink=True)
         obj, _ = add_library_object(bpy.context, kind, variant, (0.0, 2.5, 0.0), math.pi)

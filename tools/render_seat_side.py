@@ -24,16 +24,17 @@ SEATS = (("chair", 0), ("stool_low_round", 1), ("stool_high_round", 2), ("table"
 
 
 def main(argv=None) -> int:
+    sys.path.insert(0, str(REPO / "tools"))
+    from render_demo import library_object
+
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=REPO / "docs" / "seat_side.png")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--before-end", type=int, default=0, help="render this many frames before the last (the way down)")
     p.add_argument("--stack", nargs="+", type=Path, default=None, help="stack these rows (PNG) into --out")
-    p.add_argument("--seats", nargs="+", default=[f"{k}:{v}" for k, v in SEATS],
+    p.add_argument("--seats", nargs="+", type=library_object, default=list(SEATS),
                    help="library seats as KIND:VARIANT (default: a chair, a low stool, a bar stool, a table)")
     args = p.parse_args(argv)
-    seats = [(o.split(":")[0], int(o.split(":")[1])) for o in args.seats]
-    sys.path.insert(0, str(REPO / "tools"))
     import bpy
 
     from render_demo import _camera, _scene, generate_on, image_pixels, render_frames, write_png
@@ -54,7 +55,7 @@ def main(argv=None) -> int:
     bpy.ops.nifty.add_character()
     rig = bpy.context.object
     tiles = []
-    for kind, variant in seats:
+    for kind, variant in args.seats:
         for o in [o for o in bpy.data.objects if o.type in ("MESH", "CAMERA") and o.parent is None]:
             bpy.data.objects.remove(o, do_unlink=True)
         obj, _ = add_library_object(bpy.context, kind, variant, (0.0, 2.5, 0.0), math.pi)

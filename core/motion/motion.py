@@ -83,16 +83,19 @@ class Motion:
             self._kept[name] = compute()
         return self._kept[name]
 
+    def _matrices(self) -> np.ndarray:
+        return self._kept_value("matrices", lambda: matrix_from_quat(self.rotations))
+
     def rotation_matrices(self) -> np.ndarray:
         """(F, 22, 3, 3) float64 local rotation matrices (a fresh copy: the caller's)."""
-        return self._kept_value("matrices", lambda: matrix_from_quat(self.rotations)).copy()
+        return self._matrices().copy()
 
     def forward_kinematics(self) -> tuple[np.ndarray, np.ndarray]:
         """World joint positions (F, 22, 3) and world rotations (F, 22, 3, 3), float64
         (fresh copies)."""
         def compute():
-            pos, rot = forward_kinematics(torch.from_numpy(self._kept_value("matrices", lambda: matrix_from_quat(
-                self.rotations))), torch.from_numpy(self.root_translation), self.skeleton.offsets)
+            pos, rot = forward_kinematics(torch.from_numpy(self._matrices()), torch.from_numpy(self.root_translation),
+                                          self.skeleton.offsets)
             return pos.numpy(), rot.numpy()
 
         pos, rot = self._kept_value("kinematics", compute)
