@@ -478,12 +478,15 @@ def _smooth_max(x: np.ndarray, width: int) -> np.ndarray:
     return np.convolve(padded, np.ones(width) / width, mode="valid")[:len(x)]
 
 def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
-                pelvis_lift: np.ndarray | None = None) -> FinishedFeet:
+                pelvis_lift: np.ndarray | None = None, toe_offsets: np.ndarray | None = None) -> FinishedFeet:
     """Soles on the floor and planted feet held still (see the module docstring).
 
     motion: world frame, floor at z = 0 (any frame rate). pelvis_lift: (F,) metres to
     raise the whole body by (``seat.seat_lift``; negative lowers it onto a seat) after the
-    planted frames are found, so the legs bend to keep planted feet on the floor."""
+    planted frames are found, so the legs bend to keep planted feet on the floor.
+    toe_offsets: (F, 2, 2) horizontal metres to move each toe (left, right) by
+    (``legs_clear.leg_offsets``: the shins out of a seat's base); the planted feet are held
+    where the moved toes lead."""
     fps = motion.fps
     local = motion.rotation_matrices()
     root = motion.root_translation.copy()
@@ -509,7 +512,13 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
         root[:, 2] += lift
         joints[:, :, 2] += lift[:, None]
         lifted = before + lift[:, None]
-    shifts = foot_shifts(joints[:, [leg[3] for leg in LEGS]], lifted, contacts, fps, config)
+    toe_path = joints[:, [leg[3] for leg in LEGS]]
+    if toe_offsets is not None:
+        # the feet follow the moved toes: held where they lead, the offsets carried outside the holds
+        moved = np.concatenate([np.asarray(toe_offsets, np.float64), np.zeros((frames, 2, 1))], axis=-1)
+        shifts = moved + foot_shifts(toe_path + moved, lifted, contacts, fps, config)
+    else:
+        shifts = foot_shifts(toe_path, lifted, contacts, fps, config)
     changed = False
     for k, (hip, knee, ankle, _) in enumerate(LEGS):
         f = np.flatnonzero(np.any(np.abs(shifts[:, k]) > 1e-9, axis=-1))

@@ -19,8 +19,11 @@ import numpy as np
 
 from core.generate.feet import FinishedFeet, finish_feet, sole_depth  # noqa: F401  (sole_depth: the add-on's keying)
 from core.generate.grasp import finish_grasp
+from core.generate.legs_clear import leg_offsets
 from core.generate.seat import seat_lift
 from core.motion.motion import Motion
+
+LEG_ROUNDS = 1   # leg clearance measured and applied at most this often (a second round: armchairs 4.0 -> 3.1 cm for 2x the time)
 
 
 def finish_motion(motion: Motion, action: str, vertices: np.ndarray, faces: np.ndarray,
@@ -29,6 +32,15 @@ def finish_motion(motion: Motion, action: str, vertices: np.ndarray, faces: np.n
     if action == "lift":
         feet = finish_feet(motion)
         return replace(feet, motion=finish_grasp(feet.motion, vertices, faces))
-    if not settle_seat:
-        return finish_feet(motion)
-    return finish_feet(motion, pelvis_lift=seat_lift(motion, vertices, faces))
+    lift = seat_lift(motion, vertices, faces) if settle_seat else None
+    feet = finish_feet(motion, pelvis_lift=lift)
+    # the shins out of a solid base (an armchair's, a sofa's, a yoga ball): measured on the
+    # finished legs, the feet moved and the pass run again (once more where that left some in)
+    offsets = None
+    for _ in range(LEG_ROUNDS):
+        more = leg_offsets(feet.motion, vertices, faces)
+        if more is None:
+            break
+        offsets = more if offsets is None else offsets + more
+        feet = finish_feet(motion, pelvis_lift=lift, toe_offsets=offsets)
+    return feet

@@ -1,0 +1,151 @@
+"""Keeping a sitter's legs out of the seat: the feet placed where the legs clear it.
+
+The sit anchors come from CMU chairs with legs, where a seated person's feet may reach
+well forward or tuck back under the seat. Under an armchair, a sofa or a yoga ball the
+seat is solid to the floor: on the library's 9 armchairs of 100 sit scenes (2026-12-23,
+core's body, the kept candidate finished), every one ended with the legs 6-13 cm inside
+the object, and the keyed approach penetration of the armchairs (the sit-down, before the
+last second) was within 2 cm in only 5 of 9. The feet there stood 0.6 m in front of the
+pelvis: the legs nearly straight, the knees 10 cm under the cushion's top, the shins
+through the base's front.
+
+This pass looks at the finished sit's last frame. Where the legs (the default body's
+vertices skinned to the hip, knee, ankle and toe joints, fitted to the motion's skeleton)
+lie more than ``INSIDE_M`` inside the object (its exact signed distance,
+``core.geometry.mesh_distance``), it tries each foot at ``CANDIDATES`` places on the floor
+around where it stands (nearer the pelvis and farther, to either side), bends that leg to
+each by the feet's two-bone IK (hip fixed, the foot's orientation kept), and keeps the
+place whose leg goes least deep into the object, the nearest among those within
+``TIE_M`` of the least. The move is eased in from the sit's onset
+(``seat.sit_onset``) to the last frame and handed to the feet's pass as toe offsets
+(``feet.finish_feet``'s ``toe_offsets``), which holds the planted feet where they lead:
+the pelvis and everything above the hips stay.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core.body.skinning import skin
+from core.body.template import DEFAULT_SHAPE, load_body_shape
+from core.generate.feet import KNEE_FORWARD, LEGS, local_from_world, smootherstep, two_bone_ik
+from core.generate.seat import sit_onset
+from core.geometry.mesh_distance import MeshQuery
+from core.motion.motion import Motion
+
+INSIDE_M = 0.025        # legs this little inside the object are left as they are (a thigh resting on a cushion)
+TIE_M = 0.005           # places whose legs go this close to the least deep count as equal: the nearest wins
+VERTEX_STRIDE = 2       # every 2nd leg vertex
+REACH = 0.97            # a place farther from the hip than this share of the leg's length is out of reach
+# where each foot is tried: along the floor from the pelvis towards the foot (negative:
+# nearer the pelvis) and across that (m)
+ALONG_M = np.arange(-0.35, 0.251, 0.05)
+ACROSS_M = np.array([-0.15, 0.0, 0.15])
+CANDIDATES = len(ALONG_M) * len(ACROSS_M)
+EXACT_CHECKS = 3        # the best this many places measured on every leg vertex
+COARSE_STRIDE = 16      # ... and every 16th where every place is first measured
+
+
+def leg_points(skeleton, stride: int = VERTEX_STRIDE) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per leg (left, right): its vertices at rest (skinned at least half to its hip, knee,
+    ankle and toe joints; every ``stride``-th), their weights and the rest joints."""
+    body = load_body_shape(DEFAULT_SHAPE, skeleton)
+    out = []
+    for leg in LEGS:
+        rest, weights, rest_joints = body.part(leg)
+        out.append((rest[::stride], weights[::stride], rest_joints))
+    return out
+
+
+def _places(pelvis: np.ndarray, ankle: np.ndarray) -> np.ndarray:
+    """(CANDIDATES, 3) horizontal ankle shifts to try: along the floor from the pelvis
+    towards the ankle and across that, the first one (0, 0)."""
+    way = ankle[:2] - pelvis[:2]
+    way = way / max(float(np.linalg.norm(way)), 1e-9) if np.linalg.norm(way) > 1e-6 else np.array([0.0, 1.0])
+    side = np.array([-way[1], way[0]])
+    grid = [(0.0, 0.0)] + [(a, c) for a in ALONG_M for c in ACROSS_M if abs(a) > 1e-9 or abs(c) > 1e-9]
+    return np.array([[*(a * way + c * side), 0.0] for a, c in grid])
+
+
+def _bent(joints: np.ndarray, world_rot: np.ndarray, leg: tuple, shifts: np.ndarray):
+    """One frame's leg bent to each ankle shift (C, 3) by the two-bone IK: ((C, 22, 3) the
+    joints, (C, 22, 3, 3) the world rotations, (C,) whether the place is within reach)."""
+    hip, knee, ankle, toe = leg
+    c = len(shifts)
+    target = joints[ankle] + shifts
+    length = np.linalg.norm(joints[knee] - joints[hip]) + np.linalg.norm(joints[ankle] - joints[knee])
+    reach = np.linalg.norm(target - joints[hip], axis=-1) <= REACH * length
+    rep = lambda x: np.repeat(x[None], c, axis=0)  # noqa: E731
+    new_knee, new_ankle, r_thigh, r_shin = two_bone_ik(rep(joints[hip]), rep(joints[knee]), rep(joints[ankle]),
+                                                       target, rep(world_rot[knee] @ KNEE_FORWARD))
+    bent = rep(joints)
+    bent[:, knee], bent[:, toe] = new_knee, joints[toe] + (new_ankle - joints[ankle])
+    bent[:, ankle] = new_ankle
+    world = rep(world_rot)
+    world[:, hip] = r_thigh @ world[:, hip]
+    world[:, knee] = r_shin @ world[:, knee]
+    return bent, world, reach
+
+
+def _exact_depths(local: np.ndarray, root: np.ndarray, world: np.ndarray, leg: tuple, points: tuple,
+                  query: MeshQuery) -> np.ndarray:
+    """(C,) the deepest vertex of the leg inside the object (m, 0 outside) for each of C
+    poses that differ from ``local`` (22, 3, 3) in this leg's world rotations (C, 22, 3, 3)."""
+    c = len(world)
+    posed_local = np.repeat(local[None], c, axis=0)
+    posed_local[:, list(leg)] = local_from_world(world)[:, list(leg)]
+    rest, weights, rest_joints = points
+    verts = skin(rest, weights, rest_joints, posed_local, np.repeat(root[None], c, axis=0))[0].numpy().reshape(-1, 3)
+    # only the vertices inside the object's box can be inside it (the exact query is the cost)
+    lo, hi = query.vertices.min(0), query.vertices.max(0)
+    ask = np.flatnonzero(np.all((verts >= lo) & (verts <= hi), axis=-1))
+    depth = np.zeros(len(verts))
+    if len(ask):
+        depth[ask] = np.maximum(0.0, -query.signed_distance(verts[ask]))
+    return depth.reshape(c, -1).max(1)
+
+
+def leg_offsets(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
+                query: MeshQuery | None = None) -> np.ndarray | None:
+    """(F, 2, 2) horizontal toe offsets (left, right) that take a sitter's legs out of the
+    object (module docstring), or None where its last frame's legs are clear of it.
+
+    motion: a finished sit, world frame, floor at z = 0; vertices (V, 3) world, faces (T, 3)."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    if len(vertices) == 0 or len(faces) == 0 or motion.num_frames < 2:
+        return None
+    joints_all, world_all = motion.forward_kinematics()
+    joints, world_rot = joints_all[-1], world_all[-1]
+    local, root = motion.rotation_matrices()[-1], motion.root_translation[-1]
+    lo, hi = vertices.min(0) - 0.05, vertices.max(0) + 0.05
+    moves = np.zeros((2, 2))
+    coarse_points = leg_points(motion.skeleton, COARSE_STRIDE)
+    for k, (leg, points) in enumerate(zip(LEGS, leg_points(motion.skeleton))):
+        if not np.any(np.all((joints[list(leg)] >= lo) & (joints[list(leg)] <= hi), axis=-1)):
+            continue
+        query = query or MeshQuery(vertices, np.asarray(faces))
+        now = _exact_depths(local, root, world_rot[None], leg, points, query)[0]
+        if now <= INSIDE_M:
+            continue
+        # every place measured on a few of the leg's vertices, the best few on all of them
+        shifts = _places(joints[0], joints[leg[2]])
+        bent, world, reach = _bent(joints, world_rot, leg, shifts)
+        rough = np.where(reach, _exact_depths(local, root, world, leg, coarse_points[k], query), np.inf)
+        distance = np.linalg.norm(shifts, axis=-1)
+        order = np.lexsort((distance, np.round(rough / TIE_M)))[:EXACT_CHECKS]
+        order = order[np.isfinite(rough[order])]
+        if len(order) == 0:
+            continue
+        exact = _exact_depths(local, root, world[order], leg, points, query)
+        best = float(exact.min())
+        if not best < now - TIE_M:
+            continue
+        tied = order[exact <= best + TIE_M]
+        moves[k] = shifts[tied[np.argmin(distance[tied])], :2]
+    if not np.any(moves):
+        return None
+    frames = motion.num_frames
+    onset = min(sit_onset(motion), frames - 2)
+    ease = np.zeros(frames)
+    ease[onset:] = smootherstep((np.arange(onset, frames) - onset) / max(1, frames - 1 - onset))
+    return ease[:, None, None] * moves[None]

@@ -1,0 +1,75 @@
+"""The sitter's legs out of a solid seat (core/generate/legs_clear.py), on a real generated sit."""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from core.body.skinning import skin
+from core.generate.feet import LEGS, finish_feet
+from core.generate.finish import finish_motion
+from core.generate.legs_clear import _exact_depths, leg_offsets, leg_points
+from core.generate.seat import buttock_points, seat_lift
+from core.geometry.mesh_distance import MeshQuery
+
+from test_feet import _object_of, generated
+
+
+def _legs_depth(motion, query) -> np.ndarray:
+    """(2,) how deep (m) each leg's vertices lie inside the object in the last frame."""
+    _, world = motion.forward_kinematics()
+    return np.array([_exact_depths(motion.rotation_matrices()[-1], motion.root_translation[-1], world[-1][None], leg,
+                                   points, query)[0] for leg, points in zip(LEGS, leg_points(motion.skeleton))])
+
+
+def _solid_seat(motion):
+    """A block from the floor to the seated buttocks, reaching forward past the knees:
+    an armchair's base, where the generated shins hang back under the seat."""
+    rest, weights, joints = buttock_points(motion.skeleton)
+    points = skin(rest, weights, joints, motion.rotation_matrices()[-1], motion.root_translation[-1])[0].numpy()
+    top = float(points[:, 2].min()) + 0.01
+    centre = points.mean(0)
+    block = trimesh.creation.box(extents=(0.6, 0.7, top))
+    block.apply_translation([centre[0], centre[1] + 0.05, top / 2])
+    return np.asarray(block.vertices), np.asarray(block.faces)
+
+
+def test_legs_inside_a_solid_seat_are_moved_out_of_it():
+    raw = generated("sit")
+    v, f = _solid_seat(finish_motion(raw, "sit", *_object_of("sit")).motion)
+    query = MeshQuery(v, f)
+    before = finish_feet(raw, pelvis_lift=seat_lift(raw, v, f))   # the finishing without this pass
+    after = finish_motion(raw, "sit", v, f)
+    deep_before, deep_after = _legs_depth(before.motion, query), _legs_depth(after.motion, query)
+    assert (deep_before > 0.08).all()                 # the shins 10-14 cm inside the block
+    assert (deep_after < deep_before - 0.04).all()    # measured: 13.5 / 10.4 -> 4.8 / 5.7 cm
+    # the pelvis and everything above the hips as they were; the feet on the floor
+    np.testing.assert_array_equal(after.motion.root_translation, before.motion.root_translation)
+    upper = [0, 3, 6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21]
+    np.testing.assert_allclose(after.motion.forward_kinematics()[0][:, upper],
+                               before.motion.forward_kinematics()[0][:, upper], atol=1e-9)
+    assert after.soles_after.min() > -1e-3
+
+
+def test_a_sit_on_a_chair_with_legs_is_left_as_it_was():
+    """The chair the generated sit was made for: its legs are clear, nothing changes."""
+    raw = generated("sit")
+    v, f = _object_of("sit")
+    finished = finish_motion(raw, "sit", v, f).motion
+    assert leg_offsets(finished, v, f) is None
+    plain = finish_feet(raw, pelvis_lift=seat_lift(raw, v, f)).motion
+    np.testing.assert_array_equal(finished.rotations, plain.rotations)
+    np.testing.assert_array_equal(finished.root_translation, plain.root_translation)
+
+
+def test_a_planted_foot_moved_out_of_the_seat_stays_planted():
+    """The moved feet are held where they lead: over every planted span the toe stays within 1 cm."""
+    raw = generated("sit")
+    v, f = _solid_seat(finish_motion(raw, "sit", *_object_of("sit")).motion)
+    out = finish_motion(raw, "sit", v, f)
+    joints = out.motion.forward_kinematics()[0]
+    from core.generate.feet import spans
+
+    for k, (_, _, _, toe) in enumerate(LEGS):
+        for a, b in spans(out.contacts[:, k]):
+            assert np.ptp(joints[a:b, toe, :2], axis=0).max() < 0.01   # the issue's bar: within 1 cm
