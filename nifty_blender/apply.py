@@ -15,15 +15,16 @@ from .rig_math import align_rest, pose_bases, rig_offsets, world_rotation_and_sc
 from .scene_read import scene_fps
 
 
-def rig_joint_positions(char: Character, motion) -> np.ndarray:
+def rig_joint_positions(char: Character, motion, root: np.ndarray | None = None) -> np.ndarray:
     """(F, 22, 3) joint positions of ``motion`` posed on the character's own skeleton
-    (its rest offsets, so its feet, not the motion skeleton's), with the motion's root
-    translation (world, metres)."""
+    (its rest offsets, so its feet, not the motion skeleton's), with the pelvis path
+    ``root`` (F, 3; default the motion's root translation; world, metres)."""
     import torch
 
     sk = core("skeleton")
+    root = motion.root_translation if root is None else np.asarray(root, dtype=np.float64)
     rig_pos, _ = sk.forward_kinematics(torch.from_numpy(motion.rotation_matrices()),
-                                       torch.from_numpy(motion.root_translation), character_offsets(char, motion))
+                                       torch.from_numpy(root), character_offsets(char, motion))
     return rig_pos.numpy()
 
 
@@ -133,7 +134,11 @@ def apply_motion(context, obj, motion, action_name: str, frame_start: int, push_
     # of the motion stands on the character too (core.generate.hold)
     offsets = character_offsets(char, motion)
     motion, _ = core("hold").hold_feet_on(motion, offsets, pelvis)
-    rig_pos = rig_joint_positions(char, motion)
+    # the character's feet where its pelvis is keyed: on the path scaled to its legs (posed
+    # on the motion's own path instead, the default character keyed with a CMU walk, its
+    # legs 6% longer than the subject's, was raised by 9.6 cm where 4.9 cm matched the feet,
+    # and its soles floated 4.2 cm, median; now -0.5 cm)
+    rig_pos = rig_joint_positions(char, motion, pelvis)
     lift = feet_height_correction(char, motion, positions, rig_pos) + sole_correction(char, motion)
     pelvis = pelvis + lift[:, None] * np.array([0.0, 0.0, 1.0])
     if clean_up_feet and finishing is not None and finishing[0] == "lift":

@@ -36,7 +36,8 @@ Columns (per action; means over the motions unless said):
             object, on opposite sides or on a handle (``core.factory.metrics.hands``)
 
 ``--cmu N``: N real clips each of walking, sitting down and picking up (../shared/mocap/cmu)
-sent through the same keying path onto the same character: the yardstick.
+re-posed on the character's bone lengths (``on_character_bones``, as a generated motion is
+made for them), then sent through the same keying path onto the same character: the yardstick.
 """
 
 from __future__ import annotations
@@ -259,11 +260,29 @@ def run_scenes(bpy, action, scenes, fps, cleanup, log):
     return rows
 
 
+def on_character_bones(motion, bone_lengths):
+    """A real clip re-posed on the character's bone lengths (its rotations kept; the path
+    scaled about its start on the floor by the ratio of leg lengths), as a generated
+    motion is made for the character's bones (the add-on passes them to the generator).
+    The CMU skeletons' bone directions are the template's to within 2.3 degrees. Keyed
+    on its own skeleton, a clip's feet are matched to the character's by their joints,
+    and the character's longer toes went 2 cm through the floor where a foot pitched."""
+    from core.motion.motion import Motion
+    from core.skeleton import Skeleton
+
+    skeleton = Skeleton.from_bone_lengths(np.asarray(bone_lengths, dtype=np.float64))
+    ratio = float(skeleton.bone_lengths[[3, 6]].sum() / motion.skeleton.bone_lengths[[3, 6]].sum())
+    root = motion.root_translation
+    origin = np.array([root[0, 0], root[0, 1], 0.0])
+    return Motion(motion.rotations, origin + (root - origin) * ratio, skeleton, motion.fps)
+
+
 def run_cmu(bpy, per_category, fps, cleanup, log):
     """Real clips through the same keying path (apply_motion) onto the same character."""
     from core.factory.mocap.cached_set import default_mocap_dir, load_mocap_dataset
     from core.motion.canonical import canonicalize
     from nifty_blender.apply import apply_motion
+    from nifty_blender.character import character
 
     folder = default_mocap_dir()
     if folder is None:
@@ -281,6 +300,7 @@ def run_cmu(bpy, per_category, fps, cleanup, log):
                 bpy.data.objects.remove(o, do_unlink=True)
             rig, body = _character(bpy)
             feet = _foot_vertex_sets(body)
+            m = on_character_bones(m, character(rig).bone_lengths)
             apply_motion(bpy.context, rig, m, f"CMU {clip.info.clip}", 1, clean_up_feet=cleanup)
             first, last = (int(x) for x in rig.animation_data.action.frame_range)
             verts, heads = _read_frames(bpy, rig, body, first, last)

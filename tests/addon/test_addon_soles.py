@@ -64,3 +64,29 @@ def test_a_rig_with_deeper_soles_still_stands_on_the_floor():
     # standing at the start: the soles on the floor for both, not 4 cm under it for the booted one
     assert abs(booted_lowest - lowest) < 0.01
     assert booted_lowest > -0.015
+
+
+def test_a_motion_made_for_other_bones_is_keyed_with_the_soles_on_the_floor():
+    """A real CMU walk on its own subject's skeleton (legs 5% shorter than the default
+    character's) keyed with Clean Up Feet: the path is scaled to the character's legs, and
+    its feet were matched on the unscaled path, which raised the walk by that scaling
+    twice: the soles floated 4.2 cm over the floor (median over the frames)."""
+    from pathlib import Path
+
+    import pytest
+
+    cmu = Path(__file__).resolve().parents[2].parent / "shared" / "mocap" / "cmu" / "locomotion" / "07_01.bvh"
+    if not cmu.is_file():
+        pytest.skip("../shared/mocap/cmu is not present")
+    import addon_standin
+
+    from core.motion.canonical import canonicalize
+    from nifty_blender.apply import apply_motion
+
+    fresh_scene()
+    bpy.ops.nifty.add_character()
+    rig = bpy.context.object
+    motion, _ = canonicalize(addon_standin.load_clip("locomotion/07_01.bvh").slice(0, 60), 0)
+    apply_motion(bpy.context, rig, motion, "CMU walk", 1, clean_up_feet=True)
+    lowest = [_lowest_vertex(rig, f) for f in range(1, 61, 3)]
+    assert abs(float(np.median(lowest))) < 0.01, np.round(lowest, 3)
