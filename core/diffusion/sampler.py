@@ -31,6 +31,7 @@ import torch
 from core.diffusion.cfg import ClassifierFreeGuidance
 from core.diffusion.conditions import Conditions, distinct_rows
 from core.diffusion.denoiser import Denoiser, EncodedConditions
+from core.diffusion.on_entries import OnEntries
 from core.diffusion.schedule import SamplingPlan
 from core.errors import CancelledError, NiftyError
 
@@ -112,7 +113,15 @@ def sample_guided_steps(
             return guidance.objective(with_start(x0), cond, prepared)
 
         def local_model(x0: torch.Tensor):
-            # the guidance's cheaper model of G near x0 (used where its policy asks)
+            # the guidance's cheaper model of G near x0 (used where its policy asks), on the
+            # few entries of x it reads where the guidance says which (``OnEntries``)
+            on_entries = getattr(guidance, "local_objective_on_entries", None)
+            local = on_entries(with_start(x0), cond, prepared) if on_entries is not None else None
+            if local is not None:
+                mean, std = (local.entries.pack(v.to(x0.dtype).expand(1, *x0.shape[1:]))
+                             for v in (model.state_mean, model.state_std))
+                return OnEntries(local.entries.pack, local.entries.unpack,
+                                 lambda packed: local.objective(torch.addcmul(mean, packed, std)))
             model_at = guidance.local_objective(with_start(x0), cond, prepared)
             return lambda x: model_at(with_start(x))
 

@@ -50,6 +50,45 @@ def simplified_pose_window(states: torch.Tensor, offsets: torch.Tensor, fps: flo
     return points.reshape(b, frames, *points.shape[1:])
 
 
+class LastPoseEntries:
+    """The pose-state entries the simplified last pose (one frame, no markers) depends on,
+    packed into one (B, K) tensor: the last frame's 336 numbers, then the floor-plane root
+    velocity of frames 1 .. F-1 (the root path is integrated from it; frame 0's root is the
+    start, held). A gradient on the last pose is zero on every other entry, so a descent on
+    it can move these K = 336 + 2 (F - 1) numbers instead of all F x 336 (``pack`` /
+    ``unpack``); ``last_pose`` computes the pose from them as ``simplified_last_pose`` does
+    from the whole state."""
+
+    STEPS = slice(LAYOUT.root_velocity.start, LAYOUT.root_velocity.start + 2)
+
+    def __init__(self, frames: int, size: int):
+        self.frames, self.size = frames, size
+
+    def pack(self, states: torch.Tensor) -> torch.Tensor:
+        """(B, F, D) -> (B, K)."""
+        return torch.cat([states[:, -1], states[:, 1:, self.STEPS].flatten(1)], dim=1)
+
+    def unpack(self, states: torch.Tensor, packed: torch.Tensor) -> torch.Tensor:
+        """(B, F, D) states with the (B, K) entries written in (a copy); the last frame's own
+        velocity entries are taken from the steps part (the last pose reads them there)."""
+        out = states.clone()
+        out[:, -1] = packed[:, :self.size]
+        out[:, 1:, self.STEPS] = packed[:, self.size:].view(len(states), self.frames - 1, 2)
+        return out
+
+    def last_pose(self, packed: torch.Tensor, start_xy: torch.Tensor, offsets: torch.Tensor,
+                  fps: float = 30.0) -> torch.Tensor:
+        """(B, K) packed entries (not normalised), (B, 2) frame 0's root on the floor, (B, 22, 3)
+        offsets -> (B, 23, 3) the simplified last pose in the person canonical frame."""
+        b = len(packed)
+        last = packed[:, :self.size]
+        steps = packed[:, self.size:].view(b, self.frames - 1, 2)
+        root = torch.cat([start_xy + steps.sum(1) / fps, last[:, LAYOUT.root][:, 2:3]], dim=-1)
+        rot = matrix_from_sixd(last[:, LAYOUT.rotations].reshape(b, NUM_JOINTS, 6))
+        joints, _ = forward_kinematics(rot, root, offsets)
+        return torch.cat([joints, root[:, None]], dim=1)
+
+
 def window_to_object_frame(window: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
     """(B, T, N, 3) person-canonical pose windows -> the object's canonical frame."""
     b, t, n, _ = window.shape

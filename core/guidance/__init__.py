@@ -13,16 +13,28 @@ N): G itself, plus, where the weights ask for it, a contact penalty (``contact.p
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Protocol
 
 import torch
 
 from core.diffusion.conditions import Conditions, distinct_rows
-from core.field.pose import last_pose, simplified_pose_window, window_to_object_frame
+from core.field.pose import LastPoseEntries, last_pose, simplified_pose_window, to_object_frame, window_to_object_frame
+from core.motion.pose_state import LAYOUT
 from core.guidance.config import GRADIENT_MODES, STEP_RULES, GuidanceConfig
 from core.guidance.contact import ContactConfig, ContactRanked
 from core.guidance.scores import CandidateScores
 from core.guidance.step import GuidanceStepPolicy
+
+@dataclass(frozen=True)
+class LocalOnEntries:
+    """A local objective on packed state entries: ``objective`` maps (B, K) entries
+    (``entries.pack`` of the pose states, not normalised) to (B,) G'."""
+
+    entries: LastPoseEntries
+    objective: Callable[[torch.Tensor], torch.Tensor]
+
 
 class Guidance(Protocol):
     config: GuidanceConfig
@@ -91,6 +103,32 @@ class FieldGuidance:
             return (last_pose(self.pose(s, conditions)) - target.to(s.dtype)).pow(2).flatten(1).sum(-1)
 
         return surrogate
+
+    def local_objective_on_entries(self, states: torch.Tensor, conditions: Conditions,
+                                   prepared: torch.Tensor) -> LocalOnEntries | None:
+        """``local_objective`` as a function of the entries the last pose reads
+        (``LastPoseEntries``): the same G', its gradient on F x 336 numbers computed on
+        336 + 2 (F - 1) of them (measured: the descent's full-size copies, slices and their
+        backward were most of its time). None where that does not apply (a single-distance
+        field, markers or a multi-frame window)."""
+        config = getattr(self.field, "config", None)
+        if (getattr(config, "kind", "offset") != "offset" or getattr(config, "markers", 0)
+                or getattr(config, "frames", 1) != 1):
+            return None
+        entries = LastPoseEntries(states.shape[1], states.shape[2])
+        with torch.no_grad():
+            pose0 = self.pose(states, conditions)
+            target = last_pose(pose0) + self.field.predict(pose0, conditions.object_points, object_token=prepared)
+        start_xy = states[:, 0, LAYOUT.root][:, :2].detach()
+        offsets = conditions.offsets.to(states.dtype)
+        object_pose = conditions.object_pose.to(states.dtype)
+
+        def surrogate(packed: torch.Tensor) -> torch.Tensor:
+            pose = to_object_frame(entries.last_pose(packed, start_xy.to(packed.dtype), offsets.to(packed.dtype),
+                                                     self.fps), object_pose.to(packed.dtype))
+            return (pose - target.to(packed.dtype)).pow(2).flatten(1).sum(-1)
+
+        return LocalOnEntries(entries, surrogate)
 
     def score(self, states: torch.Tensor, conditions: Conditions, prepared: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():

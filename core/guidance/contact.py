@@ -132,6 +132,10 @@ class ContactRanked:
     def local_objective(self, states: torch.Tensor, conditions: Conditions, prepared):
         return self.guidance.local_objective(states, conditions, prepared)
 
+    def local_objective_on_entries(self, states: torch.Tensor, conditions: Conditions, prepared):
+        on_entries = getattr(self.guidance, "local_objective_on_entries", None)
+        return on_entries(states, conditions, prepared) if on_entries is not None else None
+
     def rank(self, states: torch.Tensor, conditions: Conditions, prepared) -> CandidateScores:
         field = self.guidance.score(states, conditions, prepared)
         if self.contact.weight == 0:

@@ -23,6 +23,7 @@ from collections.abc import Callable
 
 import torch
 
+from core.diffusion.on_entries import OnEntries
 from core.guidance.config import GuidanceConfig
 
 
@@ -34,17 +35,27 @@ def step_scale(g: torch.Tensor, grad: torch.Tensor, config: GuidanceConfig) -> t
 
 
 def descend_x0(x0: torch.Tensor, objective: Callable[[torch.Tensor], torch.Tensor], config: GuidanceConfig,
-               local_model: Callable[[torch.Tensor], Callable[[torch.Tensor], torch.Tensor]] | None = None,
+               local_model: Callable[[torch.Tensor], Callable[[torch.Tensor], torch.Tensor] | OnEntries] | None = None,
                ) -> torch.Tensor:
     """``config.iterations`` gradient steps of size alpha on G at the clean estimate.
 
     x0: (N, F, D) normalised; objective: (N, F, D) -> (N,). ``local_model(x0)``: a
-    cheaper objective that models G near x0 (the guidance's ``local_objective``); with
-    ``config.field_gradient == "offset"`` the iterations descend it instead of G (one
-    field pass per call instead of one per iteration). With ``config.backtrack``
-    each candidate keeps a step only if it lowers its G, else it stays and its step size
-    halves (monotone: G never goes up).
+    cheaper objective that models G near x0 (the guidance's ``local_objective``, or an
+    ``OnEntries`` of it); with ``config.field_gradient == "offset"`` the iterations
+    descend it instead of G (one field pass per call instead of one per iteration). With
+    ``config.backtrack`` each candidate keeps a step only if it lowers its G, else it
+    stays and its step size halves (monotone: G never goes up).
     """
+    if config.field_gradient == "offset" and local_model is not None:
+        objective = local_model(x0)
+        if isinstance(objective, OnEntries):
+            return objective.unpack(x0, _descend(objective.pack(x0), objective.objective, config))
+    return _descend(x0, objective, config)
+
+
+def _descend(x0: torch.Tensor, objective: Callable[[torch.Tensor], torch.Tensor], config: GuidanceConfig
+             ) -> torch.Tensor:
+    """The descent of ``descend_x0`` on x0 (N, ...) of any shape."""
     def value_and_grad(x: torch.Tensor, need_grad: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
         if not need_grad:
             with torch.no_grad():
@@ -55,12 +66,11 @@ def descend_x0(x0: torch.Tensor, objective: Callable[[torch.Tensor], torch.Tenso
             (grad,) = torch.autograd.grad(g.sum(), x_in)
         return g.detach(), grad
 
-    if config.field_gradient == "offset" and local_model is not None:
-        objective = local_model(x0)
     alpha = torch.full((x0.shape[0],), float(config.alpha), dtype=x0.dtype)
+    per_row = (-1,) + (1,) * (x0.dim() - 1)   # (N,) -> broadcast over the rest
     g0, grad = value_and_grad(x0, True)
     for i in range(config.iterations):
-        trial = x0 - (alpha * step_scale(g0, grad, config))[:, None, None] * grad
+        trial = x0 - (alpha * step_scale(g0, grad, config)).view(per_row) * grad
         last = i == config.iterations - 1
         if not config.backtrack:
             x0 = trial
@@ -71,11 +81,11 @@ def descend_x0(x0: torch.Tensor, objective: Callable[[torch.Tensor], torch.Tenso
         # field pass per iteration, none wasted on the last)
         g1, grad1 = value_and_grad(trial, not last)
         better = torch.isfinite(g1) & (g1 < g0)
-        x0 = torch.where(better[:, None, None], trial, x0)
+        x0 = torch.where(better.view(per_row), trial, x0)
         alpha = torch.where(better, alpha, alpha * 0.5)
         if not last:
             g0 = torch.where(better, g1, g0)
-            grad = torch.where(better[:, None, None], grad1, grad)
+            grad = torch.where(better.view(per_row), grad1, grad)
     return x0
 
 
