@@ -2,7 +2,7 @@
 the add-on (bpy wheel, headless), scored on the skinned character as Blender evaluates it.
 
     python tools/eval_keyed.py [--scenes 30] [--actions sit lift] [--fps 30] [--cmu 12]
-                               [--generalisation] [--no-cleanup] [--json OUT.json]
+                               [--generalisation] [--no-cleanup] [--kinds KIND ...] [--json OUT.json]
 
 Scenes: the evaluation's library scenes (``core.factory.evaluation.scenes``, the object's
 canonical frame as the world, the character where the scene's person starts, facing its
@@ -216,12 +216,14 @@ def _seat_height(scene):
     return None if seat is None else float(seat.height)
 
 
-def run_scenes(bpy, action, scenes, fps, cleanup, log):
+def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None):
     from core.generate.feet import finish_feet  # noqa: F401  (the add-on's Clean Up Feet)
     from nifty_blender import job as job_mod
 
     rows = []
     for i, scene in enumerate(scenes):
+        if kinds and scene.kind not in kinds:
+            continue  # (the others keep their seeds: each scene's seed is its place in the list)
         for o in list(bpy.data.objects):
             bpy.data.objects.remove(o, do_unlink=True)
         rig, body = _character(bpy)
@@ -249,6 +251,7 @@ def run_scenes(bpy, action, scenes, fps, cleanup, log):
         row["front_right"] = bool((abs(front[1]) if either else front[1]) > math.cos(math.radians(10)))
         if action == "lift":
             row["both_hands"] = _both_hands(heads, scene.vertices, scene.faces)
+            row["wrists_last"] = [heads["left_wrist"][-1].tolist(), heads["right_wrist"][-1].tolist()]
         seat = _seat_height(scene) if action == "sit" else None
         if seat is not None:
             row["pelvis_over_seat_m"] = float(heads["pelvis"][-1, 2] - seat)
@@ -387,6 +390,7 @@ def main(argv=None) -> int:
     p.add_argument("--generalisation", action="store_true", help="seats and boxes outside the library's draws")
     p.add_argument("--no-cleanup", action="store_true", help="key without Clean Up Feet")
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--kinds", nargs="+", default=None, help="only the scenes of these kinds (each keeps its seed)")
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--weights", type=Path, default=None,
                    help="a folder holding sit/ and/or lift/ weights folders (the add-on's Weights preference)")
@@ -410,7 +414,7 @@ def main(argv=None) -> int:
             scenes = _generalisation_scenes(action, args.scenes, 0, start, skeleton.offsets)
         else:
             scenes = scenes_from_library(action, args.scenes, start, skeleton.offsets, 0)
-        rows = run_scenes(bpy, action, scenes, args.fps, not args.no_cleanup, log)
+        rows = run_scenes(bpy, action, scenes, args.fps, not args.no_cleanup, log, args.kinds)
         report["scenes"][action] = {"summary": summarize(rows), "per_kind": per_kind(rows), "rows": rows}
     if args.cmu:
         for category, rows in run_cmu(bpy, args.cmu, args.fps, not args.no_cleanup, log).items():
