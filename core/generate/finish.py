@@ -19,7 +19,7 @@ import numpy as np
 
 from core.generate.feet import FinishedFeet, finish_feet, sole_depth  # noqa: F401  (sole_depth: the add-on's keying)
 from core.generate.grasp import finish_grasp
-from core.generate.legs_clear import leg_offsets
+from core.generate.legs_clear import forward_shift, leg_offsets, sit_ease
 from core.generate.seat import seat_lift
 from core.motion.motion import Motion
 
@@ -32,6 +32,18 @@ def finish_motion(motion: Motion, action: str, vertices: np.ndarray, faces: np.n
     if action == "lift":
         feet = finish_feet(motion)
         return replace(feet, motion=finish_grasp(feet.motion, vertices, faces))
+    feet = _finish_sit(motion, vertices, faces, settle_seat)
+    # a seat too deep for the legs (a sofa): the sitter moved forward over the sit, and
+    # finished again (legs_clear.forward_shift)
+    shift = forward_shift(feet.motion, vertices, faces) if settle_seat else None
+    if shift is not None:
+        root = motion.root_translation.copy()
+        root[:, :2] += sit_ease(motion)[:, None] * shift
+        feet = _finish_sit(Motion(motion.rotations, root, motion.skeleton, motion.fps), vertices, faces, settle_seat)
+    return feet
+
+
+def _finish_sit(motion: Motion, vertices: np.ndarray, faces: np.ndarray, settle_seat: bool) -> FinishedFeet:
     lift = seat_lift(motion, vertices, faces) if settle_seat else None
     feet = finish_feet(motion, pelvis_lift=lift)
     # the shins out of a solid base (an armchair's, a sofa's, a yoga ball): measured on the

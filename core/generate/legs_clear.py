@@ -32,6 +32,7 @@ from core.generate.feet import KNEE_FORWARD, LEGS, local_from_world, smootherste
 from core.generate.seat import sit_onset
 from core.geometry.mesh_distance import MeshQuery
 from core.motion.motion import Motion
+from core.rotations import quat_from_matrix
 
 INSIDE_M = 0.025        # legs this little inside the object are left as they are (a thigh resting on a cushion)
 TIE_M = 0.005           # places whose legs go this close to the least deep count as equal: the nearest wins
@@ -44,6 +45,8 @@ ACROSS_M = np.array([-0.15, 0.0, 0.15])
 CANDIDATES = len(ALONG_M) * len(ACROSS_M)
 EXACT_CHECKS = 3        # the best this many places measured on every leg vertex
 COARSE_STRIDE = 16      # ... and every 16th where every place is first measured
+FORWARD_M = np.arange(0.05, 0.351, 0.05)   # how far forward a sitter on a deep seat is tried
+SEAT_KEEP_M = 0.02      # ... its buttocks still this near the height of the top they sit on
 
 
 def leg_points(skeleton, stride: int = VERTEX_STRIDE) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -144,8 +147,75 @@ def leg_offsets(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
         moves[k] = shifts[tied[np.argmin(distance[tied])], :2]
     if not np.any(moves):
         return None
+    return sit_ease(motion)[:, None, None] * moves[None]
+
+
+def sit_ease(motion: Motion) -> np.ndarray:
+    """(F,) 0 until the sit's onset (``seat.sit_onset``), easing to 1 at the last frame."""
     frames = motion.num_frames
     onset = min(sit_onset(motion), frames - 2)
     ease = np.zeros(frames)
     ease[onset:] = smootherstep((np.arange(onset, frames) - onset) / max(1, frames - 1 - onset))
-    return ease[:, None, None] * moves[None]
+    return ease
+
+
+def legs_depth(motion: Motion, query: MeshQuery) -> float:
+    """How deep (m) the last frame's legs lie inside the object (0: clear)."""
+    _, world = motion.forward_kinematics()
+    local, root = motion.rotation_matrices()[-1], motion.root_translation[-1]
+    return max(float(_exact_depths(local, root, world[-1][None], leg, points, query)[0])
+               for leg, points in zip(LEGS, leg_points(motion.skeleton)))
+
+
+def forward_shift(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
+                  query: MeshQuery | None = None) -> np.ndarray | None:
+    """(2,) how far (m, horizontal) to move a sitter forward, towards its knees, so that
+    its legs clear a seat too deep for them, or None.
+
+    On a deep seat (a sofa, a deep armchair: 0.75 m from the back cushion to the front)
+    the model sits at the back, the knees 20 cm behind the seat's front, and no place for
+    the feet takes the shins out of the base (measured on the generalisation set: the legs
+    10-17 cm inside the object at the end). People sit forward there. The last frame's
+    body is tried moved forward by each of ``FORWARD_M`` with its buttocks still on a top
+    of the object (``seat.seat_offsets`` within ``SEAT_KEEP_M`` of where they sit now); the
+    smallest move whose legs are clear of the object (``INSIDE_M``) is taken, else the one
+    whose legs go least deep, if that is ``TIE_M`` better than not moving."""
+    from core.generate.seat import buttock_points, seat_offsets, up_facing_points
+
+    vertices = np.asarray(vertices, dtype=np.float64)
+    if len(vertices) == 0 or len(faces) == 0 or motion.num_frames < 2:
+        return None
+    lo, hi = vertices.min(0) - 0.05, vertices.max(0) + 0.05
+    joints = motion.forward_kinematics()[0][-1]
+    if not np.any(np.all((joints[[j for leg in LEGS for j in leg]] >= lo) & (joints[[j for leg in LEGS for j in leg]] <= hi), axis=-1)):
+        return None
+    query = query or MeshQuery(vertices, np.asarray(faces))
+    now = legs_depth(motion, query)
+    if now <= INSIDE_M:
+        return None
+    ahead = 0.5 * (joints[LEGS[0][1], :2] + joints[LEGS[1][1], :2]) - joints[0, :2]
+    if np.linalg.norm(ahead) < 1e-3:
+        return None
+    ahead = ahead / np.linalg.norm(ahead)
+    tops = up_facing_points(vertices, faces)
+    rest, weights, rest_joints = buttock_points(motion.skeleton)
+    buttocks = skin(rest, weights, rest_joints, motion.rotation_matrices()[-1], motion.root_translation[-1])[0].numpy()
+    sitting = seat_offsets(buttocks, tops)
+    if not np.isfinite(sitting):
+        return None
+    local, root = motion.rotation_matrices()[-1], motion.root_translation[-1]
+    depths = [now]
+    for d in FORWARD_M:
+        step = np.array([*(d * ahead), 0.0])
+        if not abs(seat_offsets(buttocks + step, tops) - sitting) <= SEAT_KEEP_M:
+            break                       # off the front of the seat (or onto another top)
+        moved = Motion(quat_from_matrix(local[None]), (root + step)[None], motion.skeleton, motion.fps)
+        depths.append(legs_depth(moved, query))
+        if depths[-1] <= INSIDE_M:
+            break
+    best = int(np.argmin(depths))
+    if best == 0 or not depths[best] < depths[0] - TIE_M:
+        return None
+    clear = [i for i, v in enumerate(depths) if v <= INSIDE_M]
+    chosen = clear[0] if clear else best
+    return FORWARD_M[chosen - 1] * ahead

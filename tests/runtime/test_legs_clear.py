@@ -7,8 +7,8 @@ import trimesh
 
 from core.body.skinning import skin
 from core.generate.feet import LEGS, finish_feet
-from core.generate.finish import finish_motion
-from core.generate.legs_clear import _exact_depths, leg_offsets, leg_points
+from core.generate.finish import _finish_sit, finish_motion
+from core.generate.legs_clear import _exact_depths, forward_shift, leg_offsets, leg_points
 from core.generate.seat import buttock_points, seat_lift
 from core.geometry.mesh_distance import MeshQuery
 
@@ -35,11 +35,12 @@ def _solid_seat(motion):
 
 
 def test_legs_inside_a_solid_seat_are_moved_out_of_it():
+    """The feet placed where the legs go least deep; the body above the hips stays."""
     raw = generated("sit")
     v, f = _solid_seat(finish_motion(raw, "sit", *_object_of("sit")).motion)
     query = MeshQuery(v, f)
     before = finish_feet(raw, pelvis_lift=seat_lift(raw, v, f))   # the finishing without this pass
-    after = finish_motion(raw, "sit", v, f)
+    after = _finish_sit(raw, v, f, settle_seat=True)               # the feet placed, no forward move
     deep_before, deep_after = _legs_depth(before.motion, query), _legs_depth(after.motion, query)
     assert (deep_before > 0.08).all()                 # the shins 10-14 cm inside the block
     assert (deep_after < deep_before - 0.04).all()    # measured: 13.5 / 10.4 -> 4.8 / 5.7 cm
@@ -51,12 +52,29 @@ def test_legs_inside_a_solid_seat_are_moved_out_of_it():
     assert after.soles_after.min() > -1e-3
 
 
+def test_a_sitter_on_a_seat_too_deep_for_its_legs_moves_forward_until_they_clear_it():
+    """The block reaches 6 cm past the knees: no place for the feet clears the shins; the
+    sitter is moved forward over the sit (``forward_shift``), its buttocks still on the top."""
+    raw = generated("sit")
+    v, f = _solid_seat(finish_motion(raw, "sit", *_object_of("sit")).motion)
+    query = MeshQuery(v, f)
+    plain = finish_feet(raw, pelvis_lift=seat_lift(raw, v, f)).motion
+    out = finish_motion(raw, "sit", v, f)
+    assert _legs_depth(out.motion, query).max() < 0.025          # measured: 1.1 / 2.1 cm
+    moved = out.motion.root_translation - plain.root_translation
+    assert 0.05 <= np.linalg.norm(moved[-1, :2]) <= 0.35 and abs(moved[-1, 2]) < 0.01
+    assert np.abs(moved[:60]).max() == 0.0                        # the walk as it was, the move eased in over the sit
+    rest, weights, joints = buttock_points(out.motion.skeleton)
+    points = skin(rest, weights, joints, out.motion.rotation_matrices()[-1], out.motion.root_translation[-1])[0].numpy()
+    assert abs(float(points[:, 2].min()) - float(v[:, 2].max())) < 0.03   # still sitting on its top
+
+
 def test_a_sit_on_a_chair_with_legs_is_left_as_it_was():
     """The chair the generated sit was made for: its legs are clear, nothing changes."""
     raw = generated("sit")
     v, f = _object_of("sit")
     finished = finish_motion(raw, "sit", v, f).motion
-    assert leg_offsets(finished, v, f) is None
+    assert leg_offsets(finished, v, f) is None and forward_shift(finished, v, f) is None
     plain = finish_feet(raw, pelvis_lift=seat_lift(raw, v, f)).motion
     np.testing.assert_array_equal(finished.rotations, plain.rotations)
     np.testing.assert_array_equal(finished.root_translation, plain.root_translation)
