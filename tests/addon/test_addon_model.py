@@ -63,3 +63,17 @@ def test_real_generator_follows_the_duration(real_generator):
         assert last - first + 1 == round(seconds * 30)
         ends[seconds] = world_heads(rig, last)["pelvis"]
     np.testing.assert_allclose(ends[7.0], ends[5.0], atol=1e-3)
+
+
+def test_the_panels_steps_default_is_the_weights_default():
+    """The panel's *Steps* overrides the weights' ``defaults.json`` in every Generate: a
+    change of the shipped step count must change both (this fails until it does)."""
+    import json
+
+    from nifty_blender.properties import NiftySceneSettings
+
+    fresh_scene()   # the add-on registered: its settings' RNA holds the defaults
+    panel = NiftySceneSettings.bl_rna.properties["steps"].default
+    for action in ("sit", "lift"):
+        shipped = json.loads((REPO / "core" / "weights" / action / "defaults.json").read_text())["steps"]
+        assert panel == shipped, (action, panel, shipped)
