@@ -55,8 +55,6 @@ REPO = Path(__file__).resolve().parents[1]
 STILL_M_S = 0.15  # a foot this slow (3D) is standing
 FLOAT_M = 0.05    # both soles higher than this during the walk: the body floats
 SIT_DROP_M = 0.10  # the walk ends where the pelvis first drops this far under its start
-FRONT_KINDS = {"chair", "armchair", "bench", "table", "box", "suitcase", "sofa", "tall_back_chair",
-               "bar_stool_with_back", "garden_bench_with_back", "deep_armchair", "wide_crate", "flat_parcel"}
 
 
 def _setup(fps: int):
@@ -329,7 +327,9 @@ def summarize(rows):
         reached = [r for r in rows if r["reached"]]
         s["pct_d2o_2cm"] = 100.0 * len(reached) / len(rows)
         s["pct_pen_2cm"] = 100.0 * np.mean([r["approach_depth_m"] <= 0.02 for r in reached]) if reached else None
-        fronted = [r for r in rows if r["kind"] in FRONT_KINDS]
+        from core.objects.front import KINDS_WITH_FRONT
+
+        fronted = [r for r in rows if r["kind"] in KINDS_WITH_FRONT]
         s["pct_front_right"] = 100.0 * np.mean([r["front_right"] for r in fronted]) if fronted else None
         s["seconds"] = float(np.mean([r["seconds"] for r in rows]))
     hands = [r["both_hands"] for r in rows if "both_hands" in r]

@@ -34,6 +34,12 @@ BACK_MIN_OFFSET_M = 0.04    # the back's centre of area at least this far from t
 BACK_MIN_AREA_SHARE = 0.15  # ... and at least this share of the seat's area
 ELONGATED = 1.4             # footprint length / width beyond which only the long sides face anyone
 POINTS = 4000
+#: the kinds whose front is a fact to score an estimate against (a back, arms, a long
+#: side, a suitcase's face); stools and yoga balls face whoever comes (the library's and
+#: the generalisation set's kinds)
+KINDS_WITH_FRONT = frozenset({"chair", "armchair", "bench", "table", "box", "suitcase", "sofa", "tall_back_chair",
+                              "bar_stool_with_back", "garden_bench_with_back", "deep_armchair", "wide_crate",
+                              "flat_parcel"})
 
 
 @dataclass(frozen=True)

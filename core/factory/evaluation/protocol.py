@@ -24,6 +24,7 @@ from core.factory.metrics.object_geometry import object_geometry
 from core.generate import GenerationResult, InteractionModels, generate_interaction
 from core.motion.motion import Motion
 from core.motion.recovery import move_motion
+from core.objects.front import KINDS_WITH_FRONT
 
 FRONT_MODES = ("given", "auto")
 
@@ -159,7 +160,9 @@ def summary_row(results: list[SceneResult], which: str = "best") -> dict:
     # the ranking score of the kept candidate (G, plus the contact penalty where ranked so)
     row["G"] = None if which not in ("best", "first") else float(np.mean([r.score_best if which == "best" else
                                                                           r.score_first for r in results]))
-    row["pct_front_right"] = 100.0 * float(np.mean([r.front_right for r in results])) if which == "best" else None
+    # over the kinds that have a front to find (a stool's "front" is whichever way the person came)
+    fronted = [r.front_right for r in results if r.kind in KINDS_WITH_FRONT]
+    row["pct_front_right"] = 100.0 * float(np.mean(fronted)) if which == "best" and fronted else None
     row["seconds_per_scene"] = float(np.mean([r.seconds for r in results]))
     return row
 
