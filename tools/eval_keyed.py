@@ -25,7 +25,9 @@ Columns (per action; means over the motions unless said):
             before the last second (every 3rd frame)
   seat_cm   sit: the pelvis joint's height over the seat top in the last frame (median,
             [5th, 95th]); real seated CMU anchors over their fitted seats beside it
-  front     % of scenes whose chosen front is the object's true one (kinds with a front)
+  front     % of scenes whose chosen front is the object's true one (``core.objects.front.
+            front_is_right``: the open side of a seat with a back, a long side of an elongated
+            object; stools and near-square boxes and tables have none to score)
   floating  % of motions with both soles more than 5 cm over the floor in some frame of the
             walk (before the last second and before the pelvis first drops 10 cm under
             its start: walking keeps a foot down; a body lifted onto a tall seat too early
@@ -243,10 +245,9 @@ def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None):
         verts, heads = _read_frames(bpy, rig, body, first, last)
         row = {"kind": scene.kind, "seconds": seconds, **_floor_and_feet(verts, heads, feet, fps),
                **_contact(verts, scene.vertices, scene.faces, fps, action)}
-        front = job.result.world_from_objects[job.result.best][:2, 1]
-        size = scene.vertices.max(0) - scene.vertices.min(0)
-        either = size[0] > 1.4 * size[1]  # elongated along x: either long side is its front
-        row["front_right"] = bool((abs(front[1]) if either else front[1]) > math.cos(math.radians(10)))
+        from core.objects.front import front_is_right
+
+        row["front_right"] = front_is_right(scene.kind, scene.vertices, job.result.world_from_objects[job.result.best][:2, 1])
         if action == "lift":
             row["both_hands"] = _both_hands(heads, scene.vertices, scene.faces)
             row["wrists_last"] = [heads["left_wrist"][-1].tolist(), heads["right_wrist"][-1].tolist()]
@@ -327,10 +328,8 @@ def summarize(rows):
         reached = [r for r in rows if r["reached"]]
         s["pct_d2o_2cm"] = 100.0 * len(reached) / len(rows)
         s["pct_pen_2cm"] = 100.0 * np.mean([r["approach_depth_m"] <= 0.02 for r in reached]) if reached else None
-        from core.objects.front import KINDS_WITH_FRONT
-
-        fronted = [r for r in rows if r["kind"] in KINDS_WITH_FRONT]
-        s["pct_front_right"] = 100.0 * np.mean([r["front_right"] for r in fronted]) if fronted else None
+        fronted = [r["front_right"] for r in rows if r.get("front_right") is not None]
+        s["pct_front_right"] = 100.0 * float(np.mean(fronted)) if fronted else None
         s["seconds"] = float(np.mean([r["seconds"] for r in rows]))
     hands = [r["both_hands"] for r in rows if "both_hands" in r]
     if hands:

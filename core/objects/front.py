@@ -34,12 +34,14 @@ BACK_MIN_OFFSET_M = 0.04    # the back's centre of area at least this far from t
 BACK_MIN_AREA_SHARE = 0.15  # ... and at least this share of the seat's area
 ELONGATED = 1.4             # footprint length / width beyond which only the long sides face anyone
 POINTS = 4000
-#: the kinds whose front is a fact to score an estimate against (a back, arms, a long
-#: side, a suitcase's face); stools and yoga balls face whoever comes (the library's and
-#: the generalisation set's kinds)
-KINDS_WITH_FRONT = frozenset({"chair", "armchair", "bench", "table", "box", "suitcase", "sofa", "tall_back_chair",
-                              "bar_stool_with_back", "garden_bench_with_back", "deep_armchair", "wide_crate",
-                              "flat_parcel"})
+#: kinds (the library's and the generalisation set's) whose front is their open side, away
+#: from a back and arms
+KINDS_WITH_BACK = frozenset({"chair", "armchair", "sofa", "tall_back_chair", "bar_stool_with_back",
+                             "garden_bench_with_back", "deep_armchair"})
+#: ... and those whose front is a long side where they are elongated (near-square ones,
+#: like stools and yoga balls, face whoever comes: no side is wrong)
+KINDS_WITH_FRONT = KINDS_WITH_BACK | {"bench", "table", "box", "suitcase", "wide_crate", "flat_parcel"}
+FRONT_TOLERANCE_DEG = 10.0
 
 
 @dataclass(frozen=True)
@@ -156,3 +158,22 @@ def object_frame_from_front(vertices: np.ndarray, front: FrontEstimate) -> np.nd
     m[:3, :3] = rot
     m[:3, 3] = rot @ origin_local
     return m
+
+
+def front_is_right(kind: str, vertices: np.ndarray, direction: np.ndarray) -> bool | None:
+    """Whether a chosen front ``direction`` (2,) is the true front of an object of ``kind``
+    whose ``vertices`` (V, 3) lie in its canonical frame (front +y), within
+    ``FRONT_TOLERANCE_DEG``: for a kind with a back, +y; for an elongated one (footprint
+    x over ``ELONGATED`` times y), either long side; None where there is no front to score
+    (a stool, a near-square box or table)."""
+    if kind not in KINDS_WITH_FRONT:
+        return None
+    d = np.asarray(direction, dtype=np.float64)[:2]
+    d = d / max(float(np.linalg.norm(d)), 1e-12)
+    cos = math.cos(math.radians(FRONT_TOLERANCE_DEG))
+    if kind in KINDS_WITH_BACK:
+        return bool(d[1] > cos)
+    size = np.ptp(np.asarray(vertices, dtype=np.float64)[:, :2], axis=0)
+    if size[0] > ELONGATED * size[1]:
+        return bool(abs(d[1]) > cos)
+    return None

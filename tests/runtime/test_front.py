@@ -125,3 +125,20 @@ def test_generate_auto_uses_the_estimated_frame():
     # the default start stands in front of the seat, facing it
     start = scene.world_from_person.matrix()[:2, 3]
     assert (start - frame[:2, 3]) @ (r[:2, :2] @ [0.0, 1.0]) > 1.5
+
+
+def test_the_evaluations_front_is_scored_only_where_there_is_one():
+    """``front_is_right``: a seat with a back has one front (+y in its canonical frame), an
+    elongated object either long side, a stool or a near-square box none to score."""
+    from core.objects.front import front_is_right
+
+    chair = make_object("chair", 0)
+    assert front_is_right("chair", chair.vertices, (0.0, 1.0)) is True
+    assert front_is_right("chair", chair.vertices, (0.0, -1.0)) is False
+    assert front_is_right("chair", chair.vertices, (1.0, 0.0)) is False
+    long_box = np.array([[-0.8, -0.2, 0.0], [0.8, 0.2, 0.4]])
+    assert front_is_right("bench", long_box, (0.0, -1.0)) is True
+    assert front_is_right("bench", long_box, (1.0, 0.0)) is False
+    cube = np.array([[-0.2, -0.2, 0.0], [0.2, 0.2, 0.4]])
+    assert front_is_right("box", cube, (1.0, 0.0)) is None
+    assert front_is_right("stool_low_round", make_object("stool_low_round", 0).vertices, (0.0, 1.0)) is None

@@ -24,7 +24,7 @@ from core.factory.metrics.object_geometry import object_geometry
 from core.generate import GenerationResult, InteractionModels, generate_interaction
 from core.motion.motion import Motion
 from core.motion.recovery import move_motion
-from core.objects.front import KINDS_WITH_FRONT
+from core.objects.front import front_is_right
 
 FRONT_MODES = ("given", "auto")
 
@@ -62,7 +62,7 @@ class SceneResult:
     score_first: float
     seconds: float
     field_best: dict | None = None
-    front_right: bool = True
+    front_right: bool | None = True   # None: the kind has no front to score (front_is_right)
     kind: str = ""
     best_of: dict | None = None
 
@@ -126,7 +126,8 @@ def evaluate_scenes(models: InteractionModels, scenes: list[TestScene], action: 
                 return computed[c]
 
             field_best = metrics_of(int(np.argmin(res.energies))) if ranked else None
-            front_right = run.front == "given" or res.fronts[res.best] == "+y"
+            front_right = True if run.front == "given" else front_is_right(
+                scene.kind, scene.vertices, res.world_from_objects[res.best][:2, 1])
             best, first = metrics_of(res.best), metrics_of(0)  # (before the light picks: with the profile)
             best_of = {n: metrics_of(int(np.argmin(res.scores[:n])), light=True) for n in run.best_of
                        if n <= len(res.scores)} or None
@@ -161,7 +162,7 @@ def summary_row(results: list[SceneResult], which: str = "best") -> dict:
     row["G"] = None if which not in ("best", "first") else float(np.mean([r.score_best if which == "best" else
                                                                           r.score_first for r in results]))
     # over the kinds that have a front to find (a stool's "front" is whichever way the person came)
-    fronted = [r.front_right for r in results if r.kind in KINDS_WITH_FRONT]
+    fronted = [r.front_right for r in results if r.front_right is not None]
     row["pct_front_right"] = 100.0 * float(np.mean(fronted)) if which == "best" and fronted else None
     row["seconds_per_scene"] = float(np.mean([r.seconds for r in results]))
     return row
