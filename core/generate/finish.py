@@ -32,27 +32,30 @@ def finish_motion(motion: Motion, action: str, vertices: np.ndarray, faces: np.n
     if action == "lift":
         feet = finish_feet(motion)
         return replace(feet, motion=finish_grasp(feet.motion, vertices, faces))
-    feet = _finish_sit(motion, vertices, faces, settle_seat)
+    feet, deep = _finish_sit(motion, vertices, faces, settle_seat)
     # a seat too deep for the legs (a sofa): the sitter moved forward over the sit, and
     # finished again (legs_clear.forward_shift)
-    shift = forward_shift(feet.motion, vertices, faces) if settle_seat else None
+    shift = forward_shift(feet.motion, vertices, faces) if settle_seat and deep else None
     if shift is not None:
         root = motion.root_translation.copy()
         root[:, :2] += sit_ease(motion)[:, None] * shift
-        feet = _finish_sit(Motion(motion.rotations, root, motion.skeleton, motion.fps), vertices, faces, settle_seat)
+        feet, _ = _finish_sit(Motion(motion.rotations, root, motion.skeleton, motion.fps), vertices, faces, settle_seat)
     return feet
 
 
-def _finish_sit(motion: Motion, vertices: np.ndarray, faces: np.ndarray, settle_seat: bool) -> FinishedFeet:
+def _finish_sit(motion: Motion, vertices: np.ndarray, faces: np.ndarray, settle_seat: bool) -> tuple[FinishedFeet, bool]:
+    """The sit finished (seat, feet, legs out of a solid base), and whether a leg had lain
+    deep inside the object."""
     lift = seat_lift(motion, vertices, faces) if settle_seat else None
     feet = finish_feet(motion, pelvis_lift=lift)
     # the shins out of a solid base (an armchair's, a sofa's, a yoga ball): measured on the
     # finished legs, the feet moved and the pass run again (once more where that left some in)
-    offsets = None
+    offsets, deep = None, False
     for _ in range(LEG_ROUNDS):
-        more = leg_offsets(feet.motion, vertices, faces)
-        if more is None:
+        placed = leg_offsets(feet.motion, vertices, faces)
+        deep = deep or placed.deep
+        if placed.offsets is None:
             break
-        offsets = more if offsets is None else offsets + more
+        offsets = placed.offsets if offsets is None else offsets + placed.offsets
         feet = finish_feet(motion, pelvis_lift=lift, toe_offsets=offsets)
-    return feet
+    return feet, deep

@@ -10,7 +10,8 @@ pelvis: the legs nearly straight, the knees 10 cm under the cushion's top, the s
 through the base's front.
 
 This pass looks at the finished sit's last frame. Where the legs (the default body's
-vertices skinned to the hip, knee, ankle and toe joints, fitted to the motion's skeleton)
+vertices skinned to the hip, knee, ankle and toe joints below mid-thigh, fitted to the
+motion's skeleton)
 lie more than ``INSIDE_M`` inside the object (its exact signed distance,
 ``core.geometry.mesh_distance``), it tries each foot at ``CANDIDATES`` places on the floor
 around where it stands (nearer the pelvis and farther, to either side), bends that leg to
@@ -23,6 +24,8 @@ the pelvis and everything above the hips stay.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -45,17 +48,22 @@ ACROSS_M = np.array([-0.15, 0.0, 0.15])
 CANDIDATES = len(ALONG_M) * len(ACROSS_M)
 EXACT_CHECKS = 3        # the best this many places measured on every leg vertex
 COARSE_STRIDE = 16      # ... and every 16th where every place is first measured
+COARSE_CLEAR_M = 0.015  # a leg whose few vertices lie no deeper than this is taken as clear
 FORWARD_M = np.arange(0.05, 0.351, 0.05)   # how far forward a sitter on a deep seat is tried
 SEAT_KEEP_M = 0.02      # ... its buttocks still this near the height of the top they sit on
 
 
 def leg_points(skeleton, stride: int = VERTEX_STRIDE) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Per leg (left, right): its vertices at rest (skinned at least half to its hip, knee,
-    ankle and toe joints; every ``stride``-th), their weights and the rest joints."""
+    ankle and toe joints, below the middle of the thigh: the buttocks and the top of the
+    thighs rest on the seat, a centimetre or two in; every ``stride``-th), their weights
+    and the rest joints."""
     body = load_body_shape(DEFAULT_SHAPE, skeleton)
     out = []
     for leg in LEGS:
         rest, weights, rest_joints = body.part(leg)
+        below = rest[:, 2] < 0.5 * (rest_joints[leg[0], 2] + rest_joints[leg[1], 2])
+        rest, weights = rest[below], weights[below]
         out.append((rest[::stride], weights[::stride], rest_joints))
     return out
 
@@ -108,28 +116,43 @@ def _exact_depths(local: np.ndarray, root: np.ndarray, world: np.ndarray, leg: t
     return depth.reshape(c, -1).max(1)
 
 
+@dataclass(frozen=True)
+class LegPlacement:
+    """offsets: (F, 2, 2) horizontal toe offsets (left, right), or None; deep: whether a
+    leg lay more than ``INSIDE_M`` inside the object (whether to look further:
+    ``forward_shift``)."""
+
+    offsets: np.ndarray | None
+    deep: bool
+
+
 def leg_offsets(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
-                query: MeshQuery | None = None) -> np.ndarray | None:
-    """(F, 2, 2) horizontal toe offsets (left, right) that take a sitter's legs out of the
-    object (module docstring), or None where its last frame's legs are clear of it.
+                query: MeshQuery | None = None) -> LegPlacement:
+    """The horizontal toe offsets that take a sitter's legs out of the object (module
+    docstring); None where its last frame's legs are clear of it or no place is better.
 
     motion: a finished sit, world frame, floor at z = 0; vertices (V, 3) world, faces (T, 3)."""
     vertices = np.asarray(vertices, dtype=np.float64)
     if len(vertices) == 0 or len(faces) == 0 or motion.num_frames < 2:
-        return None
+        return LegPlacement(None, False)
     joints_all, world_all = motion.forward_kinematics()
     joints, world_rot = joints_all[-1], world_all[-1]
     local, root = motion.rotation_matrices()[-1], motion.root_translation[-1]
     lo, hi = vertices.min(0) - 0.05, vertices.max(0) + 0.05
     moves = np.zeros((2, 2))
+    deep = False
     coarse_points = leg_points(motion.skeleton, COARSE_STRIDE)
     for k, (leg, points) in enumerate(zip(LEGS, leg_points(motion.skeleton))):
         if not np.any(np.all((joints[list(leg)] >= lo) & (joints[list(leg)] <= hi), axis=-1)):
             continue
         query = query or MeshQuery(vertices, np.asarray(faces))
+        # a few of the leg's vertices first (most seats: the legs clear, one small query)
+        if _exact_depths(local, root, world_rot[None], leg, coarse_points[k], query)[0] <= COARSE_CLEAR_M:
+            continue
         now = _exact_depths(local, root, world_rot[None], leg, points, query)[0]
         if now <= INSIDE_M:
             continue
+        deep = True
         # every place measured on a few of the leg's vertices, the best few on all of them
         shifts = _places(joints[0], joints[leg[2]])
         bent, world, reach = _bent(joints, world_rot, leg, shifts)
@@ -146,8 +169,8 @@ def leg_offsets(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
         tied = order[exact <= best + TIE_M]
         moves[k] = shifts[tied[np.argmin(distance[tied])], :2]
     if not np.any(moves):
-        return None
-    return sit_ease(motion)[:, None, None] * moves[None]
+        return LegPlacement(None, deep)
+    return LegPlacement(sit_ease(motion)[:, None, None] * moves[None], deep)
 
 
 def sit_ease(motion: Motion) -> np.ndarray:
@@ -159,12 +182,12 @@ def sit_ease(motion: Motion) -> np.ndarray:
     return ease
 
 
-def legs_depth(motion: Motion, query: MeshQuery) -> float:
-    """How deep (m) the last frame's legs lie inside the object (0: clear)."""
+def legs_depth(motion: Motion, query: MeshQuery, stride: int = VERTEX_STRIDE) -> float:
+    """How deep (m) the last frame's legs (every ``stride``-th vertex) lie inside the object (0: clear)."""
     _, world = motion.forward_kinematics()
     local, root = motion.rotation_matrices()[-1], motion.root_translation[-1]
     return max(float(_exact_depths(local, root, world[-1][None], leg, points, query)[0])
-               for leg, points in zip(LEGS, leg_points(motion.skeleton)))
+               for leg, points in zip(LEGS, leg_points(motion.skeleton, stride)))
 
 
 def forward_shift(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
@@ -190,6 +213,8 @@ def forward_shift(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
     if not np.any(np.all((joints[[j for leg in LEGS for j in leg]] >= lo) & (joints[[j for leg in LEGS for j in leg]] <= hi), axis=-1)):
         return None
     query = query or MeshQuery(vertices, np.asarray(faces))
+    if legs_depth(motion, query, COARSE_STRIDE) <= COARSE_CLEAR_M:
+        return None
     now = legs_depth(motion, query)
     if now <= INSIDE_M:
         return None

@@ -40,7 +40,8 @@ def test_legs_inside_a_solid_seat_are_moved_out_of_it():
     v, f = _solid_seat(finish_motion(raw, "sit", *_object_of("sit")).motion)
     query = MeshQuery(v, f)
     before = finish_feet(raw, pelvis_lift=seat_lift(raw, v, f))   # the finishing without this pass
-    after = _finish_sit(raw, v, f, settle_seat=True)               # the feet placed, no forward move
+    after, deep = _finish_sit(raw, v, f, settle_seat=True)         # the feet placed, no forward move
+    assert deep
     deep_before, deep_after = _legs_depth(before.motion, query), _legs_depth(after.motion, query)
     assert (deep_before > 0.08).all()                 # the shins 10-14 cm inside the block
     assert (deep_after < deep_before - 0.04).all()    # measured: 13.5 / 10.4 -> 4.8 / 5.7 cm
@@ -74,7 +75,7 @@ def test_a_sit_on_a_chair_with_legs_is_left_as_it_was():
     raw = generated("sit")
     v, f = _object_of("sit")
     finished = finish_motion(raw, "sit", v, f).motion
-    assert leg_offsets(finished, v, f) is None and forward_shift(finished, v, f) is None
+    assert leg_offsets(finished, v, f).offsets is None and forward_shift(finished, v, f) is None
     plain = finish_feet(raw, pelvis_lift=seat_lift(raw, v, f)).motion
     np.testing.assert_array_equal(finished.rotations, plain.rotations)
     np.testing.assert_array_equal(finished.root_translation, plain.root_translation)
