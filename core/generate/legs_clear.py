@@ -25,6 +25,7 @@ the pelvis and everything above the hips stay.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,8 +50,26 @@ CANDIDATES = len(ALONG_M) * len(ACROSS_M)
 EXACT_CHECKS = 3        # the best this many places measured on every leg vertex
 COARSE_STRIDE = 16      # ... and every 16th where every place is first measured
 COARSE_CLEAR_M = 0.015  # a leg whose few vertices lie no deeper than this is taken as clear
+QUERY_CACHE = 2         # objects whose distance query is kept
 FORWARD_M = np.arange(0.05, 0.351, 0.05)   # how far forward a sitter on a deep seat is tried
 SEAT_KEEP_M = 0.02      # ... its buttocks still this near the height of the top they sit on
+
+
+_QUERIES: dict[bytes, MeshQuery] = {}
+
+
+def object_query(vertices: np.ndarray, faces: np.ndarray) -> MeshQuery:
+    """The object's exact distance query, built once per mesh (kept for the last
+    ``QUERY_CACHE`` meshes): the add-on generates on the same object again and again,
+    and a query over a 2-million-face mesh takes seconds to build."""
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.int64)
+    key = hashlib.sha1(v.tobytes() + f.tobytes()).digest()
+    if key not in _QUERIES:
+        while len(_QUERIES) >= QUERY_CACHE:
+            _QUERIES.pop(next(iter(_QUERIES)))
+        _QUERIES[key] = MeshQuery(v, f)
+    return _QUERIES[key]
 
 
 def leg_points(skeleton, stride: int = VERTEX_STRIDE) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -145,7 +164,7 @@ def leg_offsets(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
     for k, (leg, points) in enumerate(zip(LEGS, leg_points(motion.skeleton))):
         if not np.any(np.all((joints[list(leg)] >= lo) & (joints[list(leg)] <= hi), axis=-1)):
             continue
-        query = query or MeshQuery(vertices, np.asarray(faces))
+        query = query or object_query(vertices, faces)
         # a few of the leg's vertices first (most seats: the legs clear, one small query)
         if _exact_depths(local, root, world_rot[None], leg, coarse_points[k], query)[0] <= COARSE_CLEAR_M:
             continue
@@ -212,7 +231,7 @@ def forward_shift(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
     joints = motion.forward_kinematics()[0][-1]
     if not np.any(np.all((joints[[j for leg in LEGS for j in leg]] >= lo) & (joints[[j for leg in LEGS for j in leg]] <= hi), axis=-1)):
         return None
-    query = query or MeshQuery(vertices, np.asarray(faces))
+    query = query or object_query(vertices, faces)
     if legs_depth(motion, query, COARSE_STRIDE) <= COARSE_CLEAR_M:
         return None
     now = legs_depth(motion, query)
