@@ -175,13 +175,16 @@ def leg_offsets(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
         # every place measured on a few of the leg's vertices, the best few on all of them
         shifts = _places(joints[0], joints[leg[2]])
         bent, world, reach = _bent(joints, world_rot, leg, shifts)
-        rough = np.where(reach, _exact_depths(local, root, world, leg, coarse_points[k], query), np.inf)
-        distance = np.linalg.norm(shifts, axis=-1)
-        order = np.lexsort((distance, np.round(rough / TIE_M)))[:EXACT_CHECKS]
+        # depths and distances compared at a millimetre, a fixed grid: the same choice for
+        # inputs that differ by float rounding (the add-on's float32 mesh, the evaluation's
+        # float64 one), where the least of several close depths would flip between them
+        rough = np.where(reach, _mm(_exact_depths(local, root, world, leg, coarse_points[k], query)), np.inf)
+        distance = _mm(np.linalg.norm(shifts, axis=-1))
+        order = np.lexsort((distance, rough))[:EXACT_CHECKS]
         order = order[np.isfinite(rough[order])]
         if len(order) == 0:
             continue
-        exact = _exact_depths(local, root, world[order], leg, points, query)
+        exact = _mm(_exact_depths(local, root, world[order], leg, points, query))
         best = float(exact.min())
         if not best < now - TIE_M:
             continue
@@ -190,6 +193,11 @@ def leg_offsets(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
     if not np.any(moves):
         return LegPlacement(None, deep)
     return LegPlacement(sit_ease(motion)[:, None, None] * moves[None], deep)
+
+
+def _mm(x: np.ndarray) -> np.ndarray:
+    """Metres rounded to the millimetre."""
+    return np.round(np.asarray(x, dtype=np.float64), 3)
 
 
 def sit_ease(motion: Motion) -> np.ndarray:
