@@ -218,6 +218,7 @@ def _seat_height(scene):
 
 def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None):
     from core.generate.feet import finish_feet  # noqa: F401  (the add-on's Clean Up Feet)
+    from core.objects.front import front_is_right
     from nifty_blender import job as job_mod
 
     rows = []
@@ -245,8 +246,6 @@ def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None):
         verts, heads = _read_frames(bpy, rig, body, first, last)
         row = {"kind": scene.kind, "seconds": seconds, **_floor_and_feet(verts, heads, feet, fps),
                **_contact(verts, scene.vertices, scene.faces, fps, action)}
-        from core.objects.front import front_is_right
-
         row["front_right"] = front_is_right(scene.kind, scene.vertices, job.result.world_from_objects[job.result.best][:2, 1])
         if action == "lift":
             row["both_hands"] = _both_hands(heads, scene.vertices, scene.faces)

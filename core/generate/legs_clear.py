@@ -36,7 +36,6 @@ from core.generate.feet import KNEE_FORWARD, LEGS, local_from_world, smootherste
 from core.generate.seat import sit_onset
 from core.geometry.mesh_distance import MeshQuery
 from core.motion.motion import Motion
-from core.rotations import quat_from_matrix
 
 INSIDE_M = 0.025        # legs this little inside the object are left as they are (a thigh resting on a cushion)
 TIE_M = 0.005           # places whose legs go this close to the least deep count as equal: the nearest wins
@@ -211,10 +210,16 @@ def sit_ease(motion: Motion) -> np.ndarray:
 
 def legs_depth(motion: Motion, query: MeshQuery, stride: int = VERTEX_STRIDE) -> float:
     """How deep (m) the last frame's legs (every ``stride``-th vertex) lie inside the object (0: clear)."""
-    _, world = motion.forward_kinematics()
+    return _depth_at(motion, leg_points(motion.skeleton, stride), query)
+
+
+def _depth_at(motion: Motion, points: list, query: MeshQuery, step: np.ndarray | None = None) -> float:
+    """How deep the last frame's legs (``leg_points``) lie inside the object with the whole
+    body moved by ``step`` (3,) (a translation: the rotations stay)."""
+    world = motion.forward_kinematics()[1][-1]
     local, root = motion.rotation_matrices()[-1], motion.root_translation[-1]
-    return max(float(_exact_depths(local, root, world[-1][None], leg, points, query)[0])
-               for leg, points in zip(LEGS, leg_points(motion.skeleton, stride)))
+    root = root if step is None else root + step
+    return max(float(_exact_depths(local, root, world[None], leg, p, query)[0]) for leg, p in zip(LEGS, points))
 
 
 def forward_shift(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
@@ -237,12 +242,14 @@ def forward_shift(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
         return None
     lo, hi = vertices.min(0) - 0.05, vertices.max(0) + 0.05
     joints = motion.forward_kinematics()[0][-1]
-    if not np.any(np.all((joints[[j for leg in LEGS for j in leg]] >= lo) & (joints[[j for leg in LEGS for j in leg]] <= hi), axis=-1)):
+    legs = joints[[j for leg in LEGS for j in leg]]
+    if not np.any(np.all((legs >= lo) & (legs <= hi), axis=-1)):
         return None
     query = query or object_query(vertices, faces)
     if legs_depth(motion, query, COARSE_STRIDE) <= COARSE_CLEAR_M:
         return None
-    now = legs_depth(motion, query)
+    points = leg_points(motion.skeleton)
+    now = _depth_at(motion, points, query)
     if now <= INSIDE_M:
         return None
     ahead = 0.5 * (joints[LEGS[0][1], :2] + joints[LEGS[1][1], :2]) - joints[0, :2]
@@ -255,14 +262,12 @@ def forward_shift(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
     sitting = seat_offsets(buttocks, tops)
     if not np.isfinite(sitting):
         return None
-    local, root = motion.rotation_matrices()[-1], motion.root_translation[-1]
     depths = [now]
     for d in FORWARD_M:
         step = np.array([*(d * ahead), 0.0])
         if not abs(seat_offsets(buttocks + step, tops) - sitting) <= SEAT_KEEP_M:
             break                       # off the front of the seat (or onto another top)
-        moved = Motion(quat_from_matrix(local[None]), (root + step)[None], motion.skeleton, motion.fps)
-        depths.append(legs_depth(moved, query))
+        depths.append(_depth_at(motion, points, query, step))
         if depths[-1] <= INSIDE_M:
             break
     best = int(np.argmin(depths))

@@ -86,6 +86,13 @@ class FieldGuidance:
     def objective(self, states: torch.Tensor, conditions: Conditions, prepared: torch.Tensor) -> torch.Tensor:
         return self.field.energy(self.pose(states, conditions), conditions.object_points, object_token=prepared)
 
+    def _held_target(self, states: torch.Tensor, conditions: Conditions, prepared: torch.Tensor) -> torch.Tensor:
+        """(B, 23, 3) the last pose plus the offset the field predicts for it, P0 + F(P0)
+        (the local objectives' target), in the object's frame; no gradient."""
+        with torch.no_grad():
+            pose0 = self.pose(states, conditions)
+            return last_pose(pose0) + self.field.predict(pose0, conditions.object_points, object_token=prepared)
+
     def local_objective(self, states: torch.Tensor, conditions: Conditions, prepared: torch.Tensor):
         """G's first-order model near ``states``: the offset the field predicts there,
         dX = F(P0), held as the target, G'(x) = ||P(x) - (P0 + dX)||^2 (= G at P0). The
@@ -95,9 +102,7 @@ class FieldGuidance:
         offset: its exact G is returned."""
         if getattr(getattr(self.field, "config", None), "kind", "offset") != "offset":
             return lambda s: self.objective(s, conditions, prepared)
-        with torch.no_grad():
-            pose0 = self.pose(states, conditions)
-            target = last_pose(pose0) + self.field.predict(pose0, conditions.object_points, object_token=prepared)
+        target = self._held_target(states, conditions, prepared)
 
         def surrogate(s: torch.Tensor) -> torch.Tensor:
             return (last_pose(self.pose(s, conditions)) - target.to(s.dtype)).pow(2).flatten(1).sum(-1)
@@ -116,9 +121,7 @@ class FieldGuidance:
                 or getattr(config, "frames", 1) != 1):
             return None
         entries = LastPoseEntries(states.shape[1], states.shape[2])
-        with torch.no_grad():
-            pose0 = self.pose(states, conditions)
-            target = last_pose(pose0) + self.field.predict(pose0, conditions.object_points, object_token=prepared)
+        target = self._held_target(states, conditions, prepared)
         start_xy = states[:, 0, LAYOUT.root][:, :2].detach()
         offsets = conditions.offsets.to(states.dtype)
         object_pose = conditions.object_pose.to(states.dtype)
