@@ -74,6 +74,12 @@ class FootContactConfig:
     # a step's swing: the sole at least this high at mid-swing (m), for steps of at
     # least ``min_step`` (m) that take at most ``max_swing_s``
     swing_clearance: float = 0.05
+    # ... reached within this long (s) of lift-off and of touch-down: the sole then passes
+    # 0.5 -> 3 cm in 0.07 s, as real CMU walking lifts off (median of 67 lift-offs in 30
+    # clips: 0.067 s; touch-downs 0.23 s). A sin(pi t) lift over the whole swing rose that
+    # far in 0.26 s on a 1.3 s swing (a sit's turn): the toe crept up at 0.1 m/s, a foot
+    # hovering 1-3 cm over the floor for 8 frames (keyed library sits: planted-sole p95 2.2 cm)
+    swing_ramp_s: float = 0.2
     min_step: float = 0.03
     max_swing_s: float = 2.0
     # a foot sliding while the other swings is held (gait_contacts) over at most this
@@ -352,24 +358,31 @@ def _arc_points(path: np.ndarray, lengths: np.ndarray) -> np.ndarray:
 def _lift_swing(shift: np.ndarray, soles: np.ndarray, xy: np.ndarray, lift_off: np.ndarray, touch_down: np.ndarray,
                 fps: float, config: FootContactConfig) -> None:
     """A step's swing lifts the foot and moves it while it is up: between two planted spans
-    that lie ``min_step`` apart, the sole keeps at least ``swing_clearance * sin(pi t)``
-    over the floor (t from 0 at lift-off to 1 at touch-down), and the toe travels the
-    swing's path re-timed so that it leaves and meets the floor vertically: it covers the
-    path's length by ``smootherstep`` while the lift is above half its height
-    (t in [1/6, 5/6]). The generated walk shuffles (its swing foot barely leaves the
-    floor, measured: the sole under 2.5 cm while moving at 4-7 cm per frame, where real
-    CMU walking keeps it there at 0.14): no holding of planted feet repairs that.
+    that lie ``min_step`` apart, the sole keeps at least ``swing_clearance`` over the floor,
+    reached by a quarter sine within ``swing_ramp_s`` of lift-off and of touch-down (a
+    swing shorter than two ramps: sin(pi t), t from 0 at lift-off to 1 at touch-down), and the toe travels the swing's path
+    re-timed so that it leaves and meets the floor vertically: it covers the path's length
+    by ``smootherstep`` while the lift is above half its height. The generated walk
+    shuffles (its swing foot barely leaves the floor, measured: the sole under 2.5 cm while
+    moving at 4-7 cm per frame, where real CMU walking keeps it there at 0.14): no holding
+    of planted feet repairs that.
     shift: (n, 3) the swing frames' shifts, changed in place; soles: (n,) their sole
     heights; xy: (n, 2) the toe's generated horizontal positions."""
     n = len(shift)
     if n < 2 or n > config.max_swing_s * fps or np.hypot(*(touch_down - lift_off)) < config.min_step:
         return
-    t = np.arange(1, n + 1) / (n + 1)
-    floor = config.swing_clearance * np.sin(np.pi * t)
+    # seconds from lift-off (the last planted frame) and to touch-down (the next planted one)
+    since = np.arange(1, n + 1) / fps
+    until = (n + 1) / fps - since
+    edge = np.minimum(since, until)
+    # a swing shorter than two ramps: sin(pi t) over the whole of it
+    ramp = max(1e-6, min(config.swing_ramp_s, 0.5 * (n + 1) / fps))
+    floor = config.swing_clearance * np.sin(0.5 * np.pi * np.minimum(1.0, edge / ramp))
     shift[:, 2] += np.maximum(0.0, floor - (soles + shift[:, 2]))
     path = np.concatenate([lift_off[None], xy + shift[:, :2], touch_down[None]])
     total = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=-1)))
-    progress = smootherstep((t - 1.0 / 6.0) / (2.0 / 3.0))
+    start = ramp / 3.0  # half height (sin(pi / 6) = 1/2)
+    progress = smootherstep((since - start) / max(1e-9, (n + 1) / fps - 2.0 * start))
     shift[:, :2] = _arc_points(path, total * progress) - xy
 
 

@@ -241,7 +241,11 @@ def test_a_shuffling_swing_foot_is_lifted_between_its_steps():
         for (_, b), (a, _) in zip(runs, runs[1:]):
             mid = (a + b) // 2
             if a - b >= 6 and lifted.contacts[mid, 1 - k]:
-                assert soles[mid, k] >= 0.9 * FootContactConfig().swing_clearance * np.sin(np.pi * (mid - b + 1) / (a - b + 1))
+                config = FootContactConfig()
+                edge = min(mid - b + 1, a - mid) / m.fps
+                ramp = min(config.swing_ramp_s, 0.5 * (a - b + 1) / m.fps)
+                floor = config.swing_clearance * np.sin(0.5 * np.pi * min(1.0, edge / ramp))
+                assert soles[mid, k] >= 0.9 * floor
                 swings += 1
         for a, b in runs:
             assert np.abs(soles[a:b, k]).max() < 0.01
@@ -354,3 +358,32 @@ def test_feet_move_only_in_the_air_after_finishing(action):
 def _object_of(action: str):
     obj = make_object("chair" if action == "sit" else "box", 3)
     return np.asarray(obj.vertices) + [0.4, 2.2, 0.0], obj.faces
+
+
+def test_a_long_swing_leaves_and_meets_the_floor_quickly():
+    """A slow 1.3 s swing (a sit's turn) between two planted spans: the sole passes the
+    1-3 cm band only while the toe moves at 0.15 m/s or more (the foot does not hover
+    just over the floor), reaches the clearance, and moves along the floor only once
+    lifted half-way. The lift used to follow sin(pi t) over the whole swing: 8 frames at
+    0.1 m/s between 1 and 3 cm."""
+    from core.generate.feet import foot_shifts
+
+    fps, frames = 30.0, 80
+    toes = np.zeros((frames, 2, 3))
+    toes[:, 1, 0] = 0.3                                             # the right foot stands
+    toes[21:61, 0, 1] = np.linspace(0.0, 0.4, 40)                   # the left slides 40 cm ...
+    toes[61:, 0, 1] = 0.4
+    soles = np.zeros((frames, 2))                                   # ... on the floor
+    contacts = np.zeros((frames, 2), dtype=bool)
+    contacts[:21, 0] = contacts[61:, 0] = True
+    contacts[:, 1] = True
+    config = FootContactConfig()
+    shifts = foot_shifts(toes, soles, contacts, fps, config)
+    toe = toes[:, 0] + shifts[:, 0]
+    height = soles[:, 0] + shifts[:, 0, 2]
+    speed = np.linalg.norm(np.gradient(toe, axis=0), axis=-1) * fps
+    band = (height > 0.01) & (height < 0.03)
+    assert band.any() and (speed[band] >= 0.15).all()
+    assert height.max() >= 0.99 * config.swing_clearance
+    moving = np.linalg.norm(np.diff(toe[:, :2], axis=0), axis=-1) > 1e-4
+    assert (np.minimum(height[1:], height[:-1])[moving] >= 0.45 * config.swing_clearance).all()
