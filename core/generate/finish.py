@@ -19,7 +19,7 @@ import numpy as np
 
 from core.generate.feet import FinishedFeet, finish_feet, sole_depth  # noqa: F401  (sole_depth: the add-on's keying)
 from core.generate.grasp import finish_grasp
-from core.generate.legs_clear import forward_shift, leg_offsets, sit_ease
+from core.generate.legs_clear import forward_shift, hold_offsets, leg_offsets, sit_ease
 from core.generate.seat import seat_lift
 from core.motion.motion import Motion
 
@@ -51,6 +51,11 @@ def _finish_sit(motion: Motion, vertices: np.ndarray, faces: np.ndarray, settle_
     # the shins out of a solid base (an armchair's, a sofa's, a yoga ball): measured on the
     # finished legs, the feet moved and the pass run again (once more where that left some in)
     offsets, deep = None, False
+    # the feet's holds on the way in first (a foot planted under the seat's front), then the last frame's
+    holds = hold_offsets(feet.motion, feet.contacts, vertices, faces)
+    if holds is not None:
+        offsets = holds
+        feet = finish_feet(motion, pelvis_lift=lift, toe_offsets=offsets)
     for _ in range(LEG_ROUNDS):
         placed = leg_offsets(feet.motion, vertices, faces)
         deep = deep or placed.deep

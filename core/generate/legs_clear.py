@@ -144,6 +144,43 @@ class LegPlacement:
     deep: bool
 
 
+def _clearing_place(joints: np.ndarray, world_rot: np.ndarray, local: np.ndarray, root: np.ndarray, k: int,
+                    points: tuple, coarse: tuple, query: MeshQuery) -> tuple[np.ndarray | None, bool]:
+    """One frame's leg ``k``: ((2,) the horizontal ankle shift that takes it out of the
+    object, or None where it is clear or no place is better; whether it lay deep).
+    joints (22, 3), world_rot (22, 3, 3), local (22, 3, 3), root (3,): the frame's pose."""
+    leg = LEGS[k]
+    # a few of the leg's vertices first (most seats: the legs clear, one small query)
+    if _exact_depths(local, root, world_rot[None], leg, coarse, query)[0] <= COARSE_CLEAR_M:
+        return None, False
+    now = _exact_depths(local, root, world_rot[None], leg, points, query)[0]
+    if now <= INSIDE_M:
+        return None, False
+    # every place measured on a few of the leg's vertices, the best few on all of them
+    shifts = _places(joints[0], joints[leg[2]])
+    bent, world, reach = _bent(joints, world_rot, leg, shifts)
+    # depths and distances compared at a millimetre, a fixed grid: the same choice for
+    # inputs that differ by float rounding (the add-on's float32 mesh, the evaluation's
+    # float64 one), where the least of several close depths would flip between them
+    rough = np.where(reach, _mm(_exact_depths(local, root, world, leg, coarse, query)), np.inf)
+    distance = _mm(np.linalg.norm(shifts, axis=-1))
+    order = np.lexsort((distance, rough))[:EXACT_CHECKS]
+    order = order[np.isfinite(rough[order])]
+    if len(order) == 0:
+        return None, True
+    exact = _mm(_exact_depths(local, root, world[order], leg, points, query))
+    best = float(exact.min())
+    if not best < now - TIE_M:
+        return None, True
+    tied = order[exact <= best + TIE_M]
+    return shifts[tied[np.argmin(distance[tied])], :2], True
+
+
+def _near(joints: np.ndarray, leg: tuple, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether any of the leg's joints (22, 3) lies inside the box [lo, hi]."""
+    return bool(np.any(np.all((joints[list(leg)] >= lo) & (joints[list(leg)] <= hi), axis=-1)))
+
+
 def leg_offsets(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
                 query: MeshQuery | None = None) -> LegPlacement:
     """The horizontal toe offsets that take a sitter's legs out of the object (module
@@ -161,37 +198,81 @@ def leg_offsets(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
     deep = False
     coarse_points = leg_points(motion.skeleton, COARSE_STRIDE)
     for k, (leg, points) in enumerate(zip(LEGS, leg_points(motion.skeleton))):
-        if not np.any(np.all((joints[list(leg)] >= lo) & (joints[list(leg)] <= hi), axis=-1)):
+        if not _near(joints, leg, lo, hi):
             continue
         query = query or object_query(vertices, faces)
-        # a few of the leg's vertices first (most seats: the legs clear, one small query)
-        if _exact_depths(local, root, world_rot[None], leg, coarse_points[k], query)[0] <= COARSE_CLEAR_M:
-            continue
-        now = _exact_depths(local, root, world_rot[None], leg, points, query)[0]
-        if now <= INSIDE_M:
-            continue
-        deep = True
-        # every place measured on a few of the leg's vertices, the best few on all of them
-        shifts = _places(joints[0], joints[leg[2]])
-        bent, world, reach = _bent(joints, world_rot, leg, shifts)
-        # depths and distances compared at a millimetre, a fixed grid: the same choice for
-        # inputs that differ by float rounding (the add-on's float32 mesh, the evaluation's
-        # float64 one), where the least of several close depths would flip between them
-        rough = np.where(reach, _mm(_exact_depths(local, root, world, leg, coarse_points[k], query)), np.inf)
-        distance = _mm(np.linalg.norm(shifts, axis=-1))
-        order = np.lexsort((distance, rough))[:EXACT_CHECKS]
-        order = order[np.isfinite(rough[order])]
-        if len(order) == 0:
-            continue
-        exact = _mm(_exact_depths(local, root, world[order], leg, points, query))
-        best = float(exact.min())
-        if not best < now - TIE_M:
-            continue
-        tied = order[exact <= best + TIE_M]
-        moves[k] = shifts[tied[np.argmin(distance[tied])], :2]
+        shift, was_deep = _clearing_place(joints, world_rot, local, root, k, points, coarse_points[k], query)
+        deep = deep or was_deep
+        if shift is not None:
+            moves[k] = shift
     if not np.any(moves):
         return LegPlacement(None, deep)
     return LegPlacement(sit_ease(motion)[:, None, None] * moves[None], deep)
+
+
+def hold_offsets(motion: Motion, contacts: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
+                 query: MeshQuery | None = None) -> np.ndarray | None:
+    """(F, 2, 2) horizontal toe offsets that move the feet's planted holds before the last
+    one out of the object, or None where none lies in it.
+
+    The sit-down steps round the seat, and a foot planted under a solid seat's front holds
+    the shin inside the base for as long as it stands there (measured on a library
+    armchair, scene 16 of the keyed evaluation: the right toe planted 5 cm inside the
+    base for 0.4 s, the shin 9-11 cm in, 1-2 s before the end, while the last frame was
+    clear). Each such span's middle frame is searched as ``leg_offsets`` searches the last
+    one; the offset holds over the span and moves by ``smootherstep`` over the swings
+    either side to its neighbours' (0 for a hold left where it is, and for the span that
+    reaches the last frame: ``leg_offsets``'s). motion: the finished sit (world frame, floor
+    at z = 0); contacts (F, 2): its planted frames (``FinishedFeet.contacts``)."""
+    from core.generate.feet import spans
+
+    vertices = np.asarray(vertices, dtype=np.float64)
+    frames = motion.num_frames
+    if len(vertices) == 0 or len(faces) == 0 or frames < 2:
+        return None
+    joints_all, world_all = motion.forward_kinematics()
+    lo, hi = vertices.min(0) - 0.05, vertices.max(0) + 0.05
+    local_all, root_all = None, motion.root_translation
+    coarse, points = None, None
+    offsets = np.zeros((frames, 2, 2))
+    moved = False
+    for k, leg in enumerate(LEGS):
+        holds = [(a, b) for a, b in spans(contacts[:, k]) if b < frames]
+        values = []
+        for a, b in holds:
+            f = (a + b - 1) // 2
+            if not _near(joints_all[f], leg, lo, hi):
+                values.append(np.zeros(2))
+                continue
+            if coarse is None:
+                query = query or object_query(vertices, faces)
+                local_all = motion.rotation_matrices()
+                coarse, points = leg_points(motion.skeleton, COARSE_STRIDE), leg_points(motion.skeleton)
+            shift, _ = _clearing_place(joints_all[f], world_all[f], local_all[f], root_all[f], k, points[k],
+                                       coarse[k], query)
+            values.append(np.zeros(2) if shift is None else shift)
+        if not any(np.any(v) for v in values):
+            continue
+        moved = True
+        offsets[:, k] = _held_path(frames, holds, values)
+    return offsets if moved else None
+
+
+def _held_path(frames: int, holds: list[tuple[int, int]], values: list[np.ndarray]) -> np.ndarray:
+    """(F, 2): ``values[i]`` over ``holds[i]`` (planted spans, stop exclusive), moving by
+    ``smootherstep`` between each span and the next, from 0 before the first (over the
+    swing into it, or from the first frame) and back to 0 after the last (over the swing
+    out of it, up to the last frame)."""
+    out = np.zeros((frames, 2))
+    knots = [(-1, -1, np.zeros(2))] + [(a, b, v) for (a, b), v in zip(holds, values)] + [(frames, frames, np.zeros(2))]
+    for (_, b0, v0), (a1, b1, v1) in zip(knots, knots[1:]):
+        if 0 <= a1 < frames:
+            out[a1:b1] = v1
+        start, stop = max(0, b0), min(frames, a1)   # the swing between the two
+        if stop > start:
+            u = smootherstep((np.arange(start, stop) - (b0 - 1)) / max(1, a1 - (b0 - 1)))
+            out[start:stop] = (1.0 - u)[:, None] * v0 + u[:, None] * v1
+    return out
 
 
 def _mm(x: np.ndarray) -> np.ndarray:

@@ -92,3 +92,39 @@ def test_a_planted_foot_moved_out_of_the_seat_stays_planted():
     for k, (_, _, _, toe) in enumerate(LEGS):
         for a, b in spans(out.contacts[:, k]):
             assert np.ptp(joints[a:b, toe, :2], axis=0).max() < 0.01   # the issue's bar: within 1 cm
+
+
+def test_a_foot_planted_in_a_solid_object_on_the_way_is_moved_out_of_it():
+    """A block around where a foot stands in the walk (a solid seat's base the sit-down
+    steps into): that hold moves out of it (``hold_offsets``) and stays planted; the last
+    frame's legs are measured as before."""
+    from core.generate.feet import spans
+    from core.generate.legs_clear import hold_offsets
+
+    raw = generated("sit")
+    chair_v, chair_f = _object_of("sit")
+    plain = finish_motion(raw, "sit", chair_v, chair_f)
+    joints = plain.motion.forward_kinematics()[0]
+    k, (a, b) = next((k, ab) for k in range(2) for ab in spans(plain.contacts[:, k])
+                     if ab[1] < raw.num_frames and ab[0] > 0 and ab[1] - ab[0] >= 6)
+    mid = (a + b - 1) // 2
+    toe = joints[mid, LEGS[k][3]]
+    block = trimesh.creation.box(extents=(0.25, 0.25, 0.3))
+    block.apply_translation([toe[0], toe[1], 0.15])
+    v = np.concatenate([chair_v, block.vertices])
+    f = np.concatenate([chair_f, np.asarray(block.faces) + len(chair_v)])
+    query = MeshQuery(np.asarray(block.vertices, np.float64), np.asarray(block.faces))
+
+    def depth(motion):
+        _, world = motion.forward_kinematics()
+        return _exact_depths(motion.rotation_matrices()[mid], motion.root_translation[mid], world[mid][None],
+                             LEGS[k], leg_points(motion.skeleton)[k], query)[0]
+
+    assert depth(plain.motion) > 0.05                         # the foot stands in the block (measured: 9.0 cm)
+    assert hold_offsets(plain.motion, plain.contacts, v, f) is not None
+    out = finish_motion(raw, "sit", v, f)
+    assert depth(out.motion) < 0.025                           # measured: 9.0 -> 0.3 cm
+    moved = out.motion.forward_kinematics()[0]
+    for a2, b2 in spans(out.contacts[:, k]):
+        assert np.ptp(moved[a2:b2, LEGS[k][3], :2], axis=0).max() < 0.01
+    np.testing.assert_array_equal(out.motion.root_translation, plain.motion.root_translation)
