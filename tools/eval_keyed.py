@@ -2,12 +2,16 @@
 the add-on (bpy wheel, headless), scored on the skinned character as Blender evaluates it.
 
     python tools/eval_keyed.py [--scenes 30] [--actions sit lift] [--fps 30] [--cmu 12]
-                               [--generalisation] [--no-cleanup] [--kinds KIND ...] [--json OUT.json]
+                               [--generalisation | --data DATA/val] [--no-cleanup] [--kinds KIND ...]
+                               [--json OUT.json]
 
 Scenes: the evaluation's library scenes (``core.factory.evaluation.scenes``, the object's
 canonical frame as the world, the character where the scene's person starts, facing its
 way; ``--front auto`` as the add-on's default), or with ``--generalisation`` seats and boxes
-built here whose proportions the library does not draw. Each scene: Generate (10
+built here whose proportions the library does not draw, or with ``--data`` held-out scenes
+from a dataset split (``python -m core data``'s ``val``: a held-out motion's fitted object,
+placed 1-5 m away; its start pose is not used, the character stands where the scene's
+person starts). Each scene: Generate (10
 candidates, the product's generator, the weights' defaults), the best candidate keyed
 with Clean Up Feet (unless ``--no-cleanup``), then per frame the character's evaluated
 mesh and bones.
@@ -246,7 +250,10 @@ def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None):
         verts, heads = _read_frames(bpy, rig, body, first, last)
         row = {"kind": scene.kind, "seconds": seconds, **_floor_and_feet(verts, heads, feet, fps),
                **_contact(verts, scene.vertices, scene.faces, fps, action)}
-        row["front_right"] = front_is_right(scene.kind, scene.vertices, job.result.world_from_objects[job.result.best][:2, 1])
+        # (a dataset scene's fitted object is not in the library's canonical frame: no front to score)
+        row["front_right"] = (front_is_right(scene.kind, scene.vertices, job.result.world_from_objects[job.result.best][:2, 1])
+                              if scene.source.startswith("library:") or scene.source.startswith("generalisation")
+                              else None)
         if action == "lift":
             row["both_hands"] = _both_hands(heads, scene.vertices, scene.faces)
             row["wrists_last"] = [heads["left_wrist"][-1].tolist(), heads["right_wrist"][-1].tolist()]
@@ -386,6 +393,9 @@ def main(argv=None) -> int:
     p.add_argument("--fps", type=int, default=30)
     p.add_argument("--cmu", type=int, default=0, help="real clips per category through the same keying path")
     p.add_argument("--generalisation", action="store_true", help="seats and boxes outside the library's draws")
+    p.add_argument("--data", type=Path, default=None,
+                   help="a dataset split folder (e.g. DATA/val): held-out scenes, each a held-out motion's "
+                        "fitted object and placement (core.factory.evaluation.scenes_from_dataset)")
     p.add_argument("--no-cleanup", action="store_true", help="key without Clean Up Feet")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--kinds", nargs="+", default=None, help="only the scenes of these kinds (each keeps its seed)")
@@ -399,7 +409,7 @@ def main(argv=None) -> int:
     bpy = _setup(args.fps)
     if args.weights is not None:
         _use_weights(args.weights.resolve())
-    from core.factory.evaluation.scenes import scenes_from_library
+    from core.factory.evaluation.scenes import scenes_from_dataset, scenes_from_library
     from core.generate import load_models
     from core.skeleton import Skeleton
 
@@ -408,7 +418,9 @@ def main(argv=None) -> int:
     for action in args.actions:
         skeleton = Skeleton.template()
         start = load_models(action).start_pose.state(skeleton).numpy()
-        if args.generalisation:
+        if args.data is not None:
+            scenes = scenes_from_dataset(args.data, args.scenes, 0)
+        elif args.generalisation:
             scenes = _generalisation_scenes(action, args.scenes, 0, start, skeleton.offsets)
         else:
             scenes = scenes_from_library(action, args.scenes, start, skeleton.offsets, 0)

@@ -19,7 +19,7 @@ import numpy as np
 
 from core.generate.feet import FinishedFeet, finish_feet, sole_depth  # noqa: F401  (sole_depth: the add-on's keying)
 from core.generate.grasp import finish_grasp
-from core.generate.legs_clear import forward_shift, hold_offsets, leg_offsets, sit_ease
+from core.generate.legs_clear import forward_shift, hold_offsets, leg_offsets, sit_ease, straight_swings
 from core.generate.seat import seat_lift
 from core.motion.motion import Motion
 
@@ -51,10 +51,12 @@ def _finish_sit(motion: Motion, vertices: np.ndarray, faces: np.ndarray, settle_
     # the shins out of a solid base (an armchair's, a sofa's, a yoga ball): measured on the
     # finished legs, the feet moved and the pass run again (once more where that left some in)
     offsets, deep = None, False
-    # the feet's holds on the way in first (a foot planted under the seat's front), then the last frame's
+    # the feet's holds on the way in first (a foot planted under the seat's front) and the
+    # swings between them (a foot's path curving through the base), then the last frame's
     holds = hold_offsets(feet.motion, feet.contacts, vertices, faces)
-    if holds is not None:
-        offsets = holds
+    swings = straight_swings(feet.motion, motion, feet.contacts, holds, vertices, faces)
+    offsets = swings if swings is not None else holds
+    if offsets is not None:
         feet = finish_feet(motion, pelvis_lift=lift, toe_offsets=offsets)
     for _ in range(LEG_ROUNDS):
         placed = leg_offsets(feet.motion, vertices, faces)

@@ -50,6 +50,8 @@ EXACT_CHECKS = 3        # the best this many places measured on every leg vertex
 COARSE_STRIDE = 16      # ... and every 16th where every place is first measured
 COARSE_CLEAR_M = 0.015  # a leg whose few vertices lie no deeper than this is taken as clear
 QUERY_CACHE = 2         # objects whose distance query is kept
+SPAN_STRIDE = 6         # a standing foot's leg measured every this many frames of its span
+SWING_STRIDE = 2        # ... a swinging foot's every this many
 FORWARD_M = np.arange(0.05, 0.351, 0.05)   # how far forward a sitter on a deep seat is tried
 SEAT_KEEP_M = 0.02      # ... its buttocks still this near the height of the top they sit on
 
@@ -121,17 +123,29 @@ def _exact_depths(local: np.ndarray, root: np.ndarray, world: np.ndarray, leg: t
     """(C,) the deepest vertex of the leg inside the object (m, 0 outside) for each of C
     poses that differ from ``local`` (22, 3, 3) in this leg's world rotations (C, 22, 3, 3)."""
     c = len(world)
-    posed_local = np.repeat(local[None], c, axis=0)
+    return _poses_depths(np.repeat(local[None], c, axis=0), np.repeat(root[None], c, axis=0), world, leg, points,
+                         query)
+
+
+def _poses_depths(local: np.ndarray, root: np.ndarray, world: np.ndarray, leg: tuple, points: tuple,
+                  query: MeshQuery) -> np.ndarray:
+    """(N,) the deepest vertex of the leg inside the object (m, 0 outside) for each of N
+    poses: local (N, 22, 3, 3) rotations and root (N, 3), the leg's own taken from the
+    world rotations (N, 22, 3, 3); one skinning and one query for all of them."""
+    n = len(world)
+    if n == 0:
+        return np.zeros(0)
+    posed_local = np.array(local, dtype=np.float64)
     posed_local[:, list(leg)] = local_from_world(world)[:, list(leg)]
     rest, weights, rest_joints = points
-    verts = skin(rest, weights, rest_joints, posed_local, np.repeat(root[None], c, axis=0))[0].numpy().reshape(-1, 3)
+    verts = skin(rest, weights, rest_joints, posed_local, np.asarray(root, np.float64))[0].numpy().reshape(-1, 3)
     # only the vertices inside the object's box can be inside it (the exact query is the cost)
     lo, hi = query.vertices.min(0), query.vertices.max(0)
     ask = np.flatnonzero(np.all((verts >= lo) & (verts <= hi), axis=-1))
     depth = np.zeros(len(verts))
     if len(ask):
-        depth[ask] = np.maximum(0.0, -query.signed_distance(verts[ask]))
-    return depth.reshape(c, -1).max(1)
+        depth[ask] = query.inside_depth(verts[ask])
+    return depth.reshape(n, -1).max(1)
 
 
 @dataclass(frozen=True)
@@ -146,34 +160,57 @@ class LegPlacement:
 
 def _clearing_place(joints: np.ndarray, world_rot: np.ndarray, local: np.ndarray, root: np.ndarray, k: int,
                     points: tuple, coarse: tuple, query: MeshQuery) -> tuple[np.ndarray | None, bool]:
-    """One frame's leg ``k``: ((2,) the horizontal ankle shift that takes it out of the
-    object, or None where it is clear or no place is better; whether it lay deep).
-    joints (22, 3), world_rot (22, 3, 3), local (22, 3, 3), root (3,): the frame's pose."""
+    """The frames a foot stands in one place (K of them; its leg bends to the place in
+    each): ((2,) the horizontal ankle shift that takes leg ``k`` out of the object in all
+    of them, by its deepest vertex over the frames, or None where it is clear or no place
+    is better; whether it lay deep). joints (K, 22, 3), world_rot (K, 22, 3, 3), local
+    (K, 22, 3, 3), root (K, 3): the frames' poses."""
     leg = LEGS[k]
+    frames = range(len(joints))
+
+    def deepest(pick, world_per_frame, pts):
+        # (C,) the deepest vertex over the frames, each frame's C poses differing in this leg
+        pick = list(pick)
+        c = len(world_per_frame[pick[0]])
+        per_pose = _poses_depths(np.repeat(local[pick], c, axis=0), np.repeat(root[pick], c, axis=0),
+                                 np.concatenate([world_per_frame[i] for i in pick]), leg, pts, query)
+        return per_pose.reshape(len(pick), c).max(0)
+
+    unchanged = [w[None] for w in world_rot]
     # a few of the leg's vertices first (most seats: the legs clear, one small query)
-    if _exact_depths(local, root, world_rot[None], leg, coarse, query)[0] <= COARSE_CLEAR_M:
+    inside = np.flatnonzero(_poses_depths(local, root, world_rot, leg, coarse, query) > COARSE_CLEAR_M)
+    if len(inside) == 0:
         return None, False
-    now = _exact_depths(local, root, world_rot[None], leg, points, query)[0]
+    now = float(deepest(inside, unchanged, points)[0])
     if now <= INSIDE_M:
         return None, False
-    # every place measured on a few of the leg's vertices, the best few on all of them
-    shifts = _places(joints[0], joints[leg[2]])
-    bent, world, reach = _bent(joints, world_rot, leg, shifts)
+    # every place measured on a few of the leg's vertices, the best few on all of them,
+    # each place the same shift of the ankle in every frame (the foot stands there)
+    shifts = _places(joints[-1, 0], joints[-1, leg[2]])
+    bent = [_bent(joints[i], world_rot[i], leg, shifts) for i in frames]
+    world = [b[1] for b in bent]
+    reach = np.all([b[2] for b in bent], axis=0)
     # depths and distances compared at a millimetre, a fixed grid: the same choice for
     # inputs that differ by float rounding (the add-on's float32 mesh, the evaluation's
     # float64 one), where the least of several close depths would flip between them
-    rough = np.where(reach, _mm(_exact_depths(local, root, world, leg, coarse, query)), np.inf)
+    rough = np.where(reach, _mm(deepest(frames, world, coarse)), np.inf)
     distance = _mm(np.linalg.norm(shifts, axis=-1))
     order = np.lexsort((distance, rough))[:EXACT_CHECKS]
     order = order[np.isfinite(rough[order])]
     if len(order) == 0:
         return None, True
-    exact = _mm(_exact_depths(local, root, world[order], leg, points, query))
+    exact = _mm(deepest(frames, [w[order] for w in world], points))
     best = float(exact.min())
     if not best < now - TIE_M:
         return None, True
     tied = order[exact <= best + TIE_M]
     return shifts[tied[np.argmin(distance[tied])], :2], True
+
+
+def _standing_frames(a: int, b: int) -> np.ndarray:
+    """A planted span [a, b)'s frames the clearance is measured in: every
+    ``SPAN_STRIDE``-th and its last (the leg bends as the body moves over the foot)."""
+    return np.unique(np.append(np.arange(a, b, SPAN_STRIDE), b - 1))
 
 
 def _near(joints: np.ndarray, leg: tuple, lo: np.ndarray, hi: np.ndarray) -> bool:
@@ -185,23 +222,26 @@ def leg_offsets(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
                 query: MeshQuery | None = None) -> LegPlacement:
     """The horizontal toe offsets that take a sitter's legs out of the object (module
     docstring); None where its last frame's legs are clear of it or no place is better.
+    (Measured over the whole last planted span instead, every ``SPAN_STRIDE``-th frame:
+    29 deep seats' approach penetration within 2 cm 23 -> 23, finishing 0.3 s slower.)
 
     motion: a finished sit, world frame, floor at z = 0; vertices (V, 3) world, faces (T, 3)."""
     vertices = np.asarray(vertices, dtype=np.float64)
     if len(vertices) == 0 or len(faces) == 0 or motion.num_frames < 2:
         return LegPlacement(None, False)
     joints_all, world_all = motion.forward_kinematics()
-    joints, world_rot = joints_all[-1], world_all[-1]
-    local, root = motion.rotation_matrices()[-1], motion.root_translation[-1]
+    last = slice(motion.num_frames - 1, motion.num_frames)
+    local, root = motion.rotation_matrices()[last], motion.root_translation[last]
     lo, hi = vertices.min(0) - 0.05, vertices.max(0) + 0.05
     moves = np.zeros((2, 2))
     deep = False
     coarse_points = leg_points(motion.skeleton, COARSE_STRIDE)
     for k, (leg, points) in enumerate(zip(LEGS, leg_points(motion.skeleton))):
-        if not _near(joints, leg, lo, hi):
+        if not _near(joints_all[-1], leg, lo, hi):
             continue
         query = query or object_query(vertices, faces)
-        shift, was_deep = _clearing_place(joints, world_rot, local, root, k, points, coarse_points[k], query)
+        shift, was_deep = _clearing_place(joints_all[last], world_all[last], local, root, k, points,
+                                          coarse_points[k], query)
         deep = deep or was_deep
         if shift is not None:
             moves[k] = shift
@@ -219,8 +259,8 @@ def hold_offsets(motion: Motion, contacts: np.ndarray, vertices: np.ndarray, fac
     the shin inside the base for as long as it stands there (measured on a library
     armchair, scene 16 of the keyed evaluation: the right toe planted 5 cm inside the
     base for 0.4 s, the shin 9-11 cm in, 1-2 s before the end, while the last frame was
-    clear). Each such span's middle frame is searched as ``leg_offsets`` searches the last
-    one; the offset holds over the span and moves by ``smootherstep`` over the swings
+    clear). Each such span is searched as ``leg_offsets`` searches the last one (its
+    frames every ``SPAN_STRIDE``-th); the offset holds over the span and moves by ``smootherstep`` over the swings
     either side to its neighbours' (0 for a hold left where it is, and for the span that
     reaches the last frame: ``leg_offsets``'s). motion: the finished sit (world frame, floor
     at z = 0); contacts (F, 2): its planted frames (``FinishedFeet.contacts``)."""
@@ -240,22 +280,78 @@ def hold_offsets(motion: Motion, contacts: np.ndarray, vertices: np.ndarray, fac
         holds = [(a, b) for a, b in spans(contacts[:, k]) if b < frames]
         values = []
         for a, b in holds:
-            f = (a + b - 1) // 2
-            if not _near(joints_all[f], leg, lo, hi):
+            pick = _standing_frames(a, b)
+            pick = pick[[_near(joints_all[f], leg, lo, hi) for f in pick]]
+            if len(pick) == 0:
                 values.append(np.zeros(2))
                 continue
             if coarse is None:
                 query = query or object_query(vertices, faces)
                 local_all = motion.rotation_matrices()
                 coarse, points = leg_points(motion.skeleton, COARSE_STRIDE), leg_points(motion.skeleton)
-            shift, _ = _clearing_place(joints_all[f], world_all[f], local_all[f], root_all[f], k, points[k],
-                                       coarse[k], query)
+            shift, _ = _clearing_place(joints_all[pick], world_all[pick], local_all[pick], root_all[pick], k,
+                                       points[k], coarse[k], query)
             values.append(np.zeros(2) if shift is None else shift)
         if not any(np.any(v) for v in values):
             continue
         moved = True
         offsets[:, k] = _held_path(frames, holds, values)
     return offsets if moved else None
+
+
+def straight_swings(motion: Motion, generated: Motion, contacts: np.ndarray, offsets: np.ndarray | None,
+                    vertices: np.ndarray, faces: np.ndarray, query: MeshQuery | None = None) -> np.ndarray | None:
+    """(F, 2, 2) the toe offsets ``offsets`` (or none) with each swing whose leg passes
+    through the object replaced by a straight one, from where the foot lifts off to where
+    it lands, where that goes less deep; None where no swing changes.
+
+    The generated sit-down turns the body in front of the seat, and a swing foot's path
+    curves with it: on the generalisation set's deep armchairs and sofas, a foot went
+    8-20 cm into the base in mid-swing, between two holds that stand clear of it. The
+    swing frames are measured every ``SWING_STRIDE``-th (coarse vertices first), the
+    straight path with each frame's leg bent to it by the two-bone IK. motion: the sit
+    finished with ``offsets``; generated: the motion the finishing started from (the
+    offsets are measured from its toes); contacts (F, 2): the planted frames."""
+    from core.generate.feet import span_anchor, spans
+
+    vertices = np.asarray(vertices, dtype=np.float64)
+    frames = motion.num_frames
+    if len(vertices) == 0 or len(faces) == 0 or frames < 3:
+        return None
+    joints_all, world_all = motion.forward_kinematics()
+    lo, hi = vertices.min(0) - 0.05, vertices.max(0) + 0.05
+    out = np.zeros((frames, 2, 2)) if offsets is None else np.array(offsets, dtype=np.float64)
+    planned = generated.joints()[:, [leg[3] for leg in LEGS], :2] + out   # the toes the finishing holds
+    local_all, coarse, points = None, None, None
+    changed = False
+    for k, leg in enumerate(LEGS):
+        runs = spans(contacts[:, k])
+        for (a0, b0), (a1, b1) in zip(runs, runs[1:]):
+            pick = np.arange(b0, a1, SWING_STRIDE)
+            pick = pick[[_near(joints_all[f], leg, lo, hi) for f in pick]]
+            if len(pick) == 0:
+                continue
+            if coarse is None:
+                query = query or object_query(vertices, faces)
+                local_all = motion.rotation_matrices()
+                coarse, points = leg_points(motion.skeleton, COARSE_STRIDE), leg_points(motion.skeleton)
+            local, root = local_all[pick], motion.root_translation[pick]
+            if _poses_depths(local, root, world_all[pick], leg, coarse[k], query).max() <= COARSE_CLEAR_M:
+                continue
+            now = _poses_depths(local, root, world_all[pick], leg, points[k], query).max()
+            if now <= INSIDE_M:
+                continue
+            start, end = span_anchor(planned[:, k], a0, b0), span_anchor(planned[:, k], a1, b1)
+            u = (np.arange(b0, a1) - (b0 - 1)) / (a1 - (b0 - 1))
+            line = start + u[:, None] * (end - start)                         # (n, 2)
+            bent = np.stack([_bent(joints_all[f], world_all[f], leg,
+                                   np.array([[*(line[f - b0] - joints_all[f, leg[3], :2]), 0.0]]))[1][0] for f in pick])
+            straight = _poses_depths(local, root, bent, leg, points[k], query).max()
+            if not straight < now - TIE_M:
+                continue
+            out[b0:a1, k] = line - (planned[b0:a1, k] - out[b0:a1, k])
+            changed = True
+    return out if changed else None
 
 
 def _held_path(frames: int, holds: list[tuple[int, int]], values: list[np.ndarray]) -> np.ndarray:

@@ -163,6 +163,19 @@ class MeshQuery:
                                         chunk=self._chunk)
         return w >= 0.5
 
+    def inside_depth(self, points) -> np.ndarray:
+        """(N, 3) points -> (N,) float64 how deep each lies inside (0 outside): exactly
+        ``max(0, -signed_distance)``, the distance measured only for the points inside
+        (the costly half, where most points are outside: a body beside a seat)."""
+        p = _as_points(points)
+        depth = np.zeros(p.shape[0])
+        if self._method == "unsigned" or p.shape[0] == 0:
+            return depth
+        inside = self.contains(p)
+        if inside.any():
+            depth[inside] = self.unsigned_distance(p[inside])
+        return depth
+
     def signed_distance(self, points) -> np.ndarray:
         """(N, 3) points -> (N,) float64, positive outside, negative inside."""
         p = _as_points(points)
