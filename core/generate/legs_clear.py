@@ -51,7 +51,8 @@ COARSE_STRIDE = 16      # ... and every 16th where every place is first measured
 COARSE_CLEAR_M = 0.015  # a leg whose few vertices lie no deeper than this is taken as clear
 QUERY_CACHE = 2         # objects whose distance query is kept
 SPAN_STRIDE = 6         # a standing foot's leg measured every this many frames of its span
-SWING_STRIDE = 2        # ... a swinging foot's every this many
+SWING_STRIDE = 1        # ... a swinging foot's every this many (a step covers 10 cm a frame), on a few of
+                        # its vertices first, on all of them where those are inside
 FORWARD_M = np.arange(0.05, 0.351, 0.05)   # how far forward a sitter on a deep seat is tried
 SEAT_KEEP_M = 0.02      # ... its buttocks still this near the height of the top they sit on
 
@@ -308,8 +309,9 @@ def straight_swings(motion: Motion, generated: Motion, contacts: np.ndarray, off
     The generated sit-down turns the body in front of the seat, and a swing foot's path
     curves with it: on the generalisation set's deep armchairs and sofas, a foot went
     8-20 cm into the base in mid-swing, between two holds that stand clear of it. The
-    swing frames are measured every ``SWING_STRIDE``-th (coarse vertices first), the
-    straight path with each frame's leg bent to it by the two-bone IK. motion: the sit
+    swing frames are measured every ``SWING_STRIDE``-th on a few of the leg's vertices,
+    on all of them in the frames those find inside, the straight path in the same frames
+    with each frame's leg bent to it by the two-bone IK. motion: the sit
     finished with ``offsets``; generated: the motion the finishing started from (the
     offsets are measured from its toes); contacts (F, 2): the planted frames."""
     from core.generate.feet import span_anchor, spans
@@ -335,9 +337,11 @@ def straight_swings(motion: Motion, generated: Motion, contacts: np.ndarray, off
                 query = query or object_query(vertices, faces)
                 local_all = motion.rotation_matrices()
                 coarse, points = leg_points(motion.skeleton, COARSE_STRIDE), leg_points(motion.skeleton)
-            local, root = local_all[pick], motion.root_translation[pick]
-            if _poses_depths(local, root, world_all[pick], leg, coarse[k], query).max() <= COARSE_CLEAR_M:
+            rough = _poses_depths(local_all[pick], motion.root_translation[pick], world_all[pick], leg, coarse[k], query)
+            if rough.max() <= COARSE_CLEAR_M:
                 continue
+            pick = pick[rough > 0.0]   # the frames the few vertices find inside, measured on all of them
+            local, root = local_all[pick], motion.root_translation[pick]
             now = _poses_depths(local, root, world_all[pick], leg, points[k], query).max()
             if now <= INSIDE_M:
                 continue

@@ -131,3 +131,53 @@ def test_a_foot_planted_in_a_solid_object_on_the_way_is_moved_out_of_it():
     for a2, b2 in spans(out.contacts[:, k]):
         assert np.ptp(moved[a2:b2, LEGS[k][3], :2], axis=0).max() < 0.01
     np.testing.assert_array_equal(out.motion.root_translation, plain.motion.root_translation)
+
+
+def test_a_swing_through_a_solid_object_goes_straight_between_its_holds():
+    """A block where a swing foot's generated path bulges 9 cm off the line between its
+    two holds: the swing is straightened (``straight_swings``) and its leg clears the
+    block; the holds themselves stay where they were."""
+    from core.generate.feet import span_anchor, spans
+    from core.generate.legs_clear import straight_swings
+
+    raw = generated("sit")
+    chair_v, chair_f = _object_of("sit")
+    plain = finish_motion(raw, "sit", chair_v, chair_f)
+    joints = plain.motion.forward_kinematics()[0]
+    k, toe_joint = 0, LEGS[0][3]
+    runs = spans(plain.contacts[:, k])
+    # the swing that strays farthest from its chord (measured: 9.3 cm, frames 124-131)
+    best = None
+    for (a0, b0), (a1, b1) in zip(runs, runs[1:]):
+        s, e = joints[b0 - 1, toe_joint, :2], joints[a1, toe_joint, :2]
+        normal = np.array([-(e - s)[1], (e - s)[0]]) / np.linalg.norm(e - s)
+        dev = (joints[b0:a1, toe_joint, :2] - s) @ normal
+        i = int(np.argmax(np.abs(dev)))
+        if best is None or abs(dev[i]) > abs(best[2]):
+            best = (b0, a1, dev[i], b0 + i, normal)
+    b0, a1, dev, frame, normal = best
+    assert abs(dev) > 0.07
+    centre = joints[frame, toe_joint, :2] + np.sign(dev) * 0.04 * normal   # beyond the bulge, off the chord
+    block = trimesh.creation.box(extents=(0.1, 0.1, 0.2))
+    block.apply_translation([centre[0], centre[1], 0.1])
+    v = np.concatenate([chair_v, block.vertices])
+    f = np.concatenate([chair_f, np.asarray(block.faces) + len(chair_v)])
+    query = MeshQuery(np.asarray(block.vertices, np.float64), np.asarray(block.faces))
+
+    def depth(motion):
+        """the leg's deepest vertex in the block over the swing"""
+        _, world = motion.forward_kinematics()
+        points = leg_points(motion.skeleton)[k]
+        return max(_exact_depths(motion.rotation_matrices()[g], motion.root_translation[g], world[g][None],
+                                 LEGS[k], points, query)[0] for g in range(b0, a1))
+
+    before = depth(plain.motion)
+    assert before > 0.03                                       # measured: 4.2 cm, one frame (the foot covers 10 cm a frame)
+    assert straight_swings(plain.motion, raw, plain.contacts, None, v, f) is not None
+    out = finish_motion(raw, "sit", v, f)
+    assert depth(out.motion) < 0.025                           # measured: 4.2 -> 0.0 cm
+    moved = out.motion.forward_kinematics()[0]
+    for a, b in spans(out.contacts[:, k]):
+        if b <= b0 or a >= a1:
+            np.testing.assert_allclose(span_anchor(moved[:, toe_joint, :2], a, b),
+                                       span_anchor(joints[:, toe_joint, :2], a, b), atol=1e-6)
