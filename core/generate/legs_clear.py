@@ -21,6 +21,14 @@ place whose leg goes least deep into the object, the nearest among those within
 (``seat.sit_onset``) to the last frame and handed to the feet's pass as toe offsets
 (``feet.finish_feet``'s ``toe_offsets``), which holds the planted feet where they lead:
 the pelvis and everything above the hips stay.
+
+The way in is treated the same way, before the last frame (``finish.py`` runs these
+first): a foot planted in the object on the way (the sit-down stepping under an
+armchair's front) is moved by the same search over the frames it stands there
+(``hold_offsets``), and a swing whose leg passes through the object goes straight from
+where the foot lifts off to where it lands (``straight_swings``). Measured keyed on
+2026-12-23: the library armchairs' approach penetration within 2 cm 7 -> 9 of 9, the
+generalisation set's deep armchairs 2 -> 4 of 4.
 """
 
 from __future__ import annotations

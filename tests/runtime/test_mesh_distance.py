@@ -71,6 +71,19 @@ def test_matches_brute_force_and_trimesh_on_a_library_chair():
     np.testing.assert_allclose(q.unsigned_distance(points[:50]), d_trimesh, atol=1e-7)
 
 
+def test_inside_depth_is_the_signed_distance_inside_and_zero_outside():
+    """``inside_depth`` measures only the points inside: exactly max(0, -signed)."""
+    rng = np.random.default_rng(2)
+    for vertices, faces in (unit_box(), (make_object("armchair", 1).vertices, make_object("armchair", 1).faces)):
+        q = MeshQuery(vertices, faces)
+        lo, hi = np.asarray(vertices).min(axis=0) - 0.1, np.asarray(vertices).max(axis=0) + 0.1
+        points = rng.uniform(lo, hi, size=(500, 3))
+        depth = q.inside_depth(points)
+        np.testing.assert_array_equal(depth, np.maximum(0.0, -q.signed_distance(points)))
+        assert (depth > 0).any() and (depth == 0).any()
+    assert q.inside_depth(np.zeros((0, 3))).shape == (0,)
+
+
 def test_random_triangle_soup_matches_brute_force():
     # Open, self-intersecting, every triangle its own piece: the hard case for bounds.
     rng = np.random.default_rng(4)
