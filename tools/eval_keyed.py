@@ -220,12 +220,16 @@ def _seat_height(scene):
     return None if seat is None else float(seat.height)
 
 
-def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None):
+def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None, refused=None):
+    """The scenes keyed and scored (one row each); a scene the add-on refuses is appended
+    to ``refused`` instead."""
+    from core.errors import InputError
     from core.generate.feet import finish_feet  # noqa: F401  (the add-on's Clean Up Feet)
     from core.objects.front import front_is_right
     from nifty_blender import job as job_mod
 
     rows = []
+    refused = [] if refused is None else refused
     for i, scene in enumerate(scenes):
         if kinds and scene.kind not in kinds:
             continue  # (the others keep their seeds: each scene's seed is its place in the list)
@@ -243,7 +247,15 @@ def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None):
         s.candidates, s.seed, s.clean_up_feet = 10, i, cleanup
         t0 = time.perf_counter()
         job = job_mod.new_job(bpy.context, action, generator=job_mod.nifty_steps)
-        job.run()
+        try:
+            job.run()
+        except InputError as e:
+            # the add-on refuses it (a held-out placement clipped to the 5 m the models learned,
+            # which the add-on measures a millimetre farther): counted, not scored
+            refused.append({"scene": i, "kind": scene.kind, "why": str(e)})
+            if log:
+                log(f"  {action} {i + 1}/{len(scenes)} {scene.kind}: refused: {e}")
+            continue
         job.apply(bpy.context)
         seconds = time.perf_counter() - t0
         first, last = (int(x) for x in rig.animation_data.action.frame_range)
@@ -424,8 +436,11 @@ def main(argv=None) -> int:
             scenes = _generalisation_scenes(action, args.scenes, 0, start, skeleton.offsets)
         else:
             scenes = scenes_from_library(action, args.scenes, start, skeleton.offsets, 0)
-        rows = run_scenes(bpy, action, scenes, args.fps, not args.no_cleanup, log, args.kinds)
-        report["scenes"][action] = {"summary": summarize(rows), "per_kind": per_kind(rows), "rows": rows}
+        refused = []
+        rows = run_scenes(bpy, action, scenes, args.fps, not args.no_cleanup, log, args.kinds, refused)
+        summary = summarize(rows)
+        summary["refused"] = len(refused)
+        report["scenes"][action] = {"summary": summary, "per_kind": per_kind(rows), "rows": rows, "refused": refused}
     if args.cmu:
         for category, rows in run_cmu(bpy, args.cmu, args.fps, not args.no_cleanup, log).items():
             report["cmu"][category] = {"summary": summarize(rows), "rows": rows}

@@ -417,19 +417,29 @@ def foot_shifts(toes: np.ndarray, soles: np.ndarray, contacts: np.ndarray, fps: 
 
 def _one_sole_low(shifts: np.ndarray, soles: np.ndarray, contacts: np.ndarray, height: float) -> None:
     """Where both feet swing at once (``one_foot_down`` could not hold either), the lower
-    sole is raised by the swings' lift to at most ``height`` over the floor (or where it
-    was generated, if higher): a foot stays near the floor. shifts (F, 2, 3) in place;
+    sole (over each such run of frames) is raised by the swings' lift to at most
+    ``height`` over the floor (or where it was generated, if higher): a foot stays near
+    the floor. shifts (F, 2, 3) in place;
     soles (F, 2) heights before; contacts (F, 2) planted."""
     free = ~contacts[:, 0] & ~contacts[:, 1]
     if not free.any():
         return
     after = soles + shifts[..., 2]
-    lower = np.argmin(after, axis=1)
-    f = np.flatnonzero(free)
-    k = lower[f]
-    limit = np.maximum(height, soles[f, k])
-    excess = np.maximum(0.0, after[f, k] - limit)
-    shifts[f, k, 2] -= np.minimum(excess, np.maximum(0.0, shifts[f, k, 2]))  # only the lift is taken back
+    frames = len(contacts)
+    for s, e in spans(free):
+        # one foot for the whole run: the lower on average, at a millimetre (two swings at
+        # their clearance are level, and a per-frame choice flipped on float rounding),
+        # else the one that lands sooner
+        mean = np.round(after[s:e].mean(0), 3)
+        if mean[0] != mean[1]:
+            k = int(np.argmin(mean))
+        else:
+            lands = [next((t for t in range(e, frames) if contacts[t, j]), frames) for j in range(2)]
+            k = int(np.argmin(lands))
+        f = np.arange(s, e)
+        limit = np.maximum(height, soles[f, k])
+        excess = np.maximum(0.0, after[f, k] - limit)
+        shifts[f, k, 2] -= np.minimum(excess, np.maximum(0.0, shifts[f, k, 2]))  # only the lift is taken back
 
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)

@@ -190,7 +190,7 @@ def _clearing_place(joints: np.ndarray, world_rot: np.ndarray, local: np.ndarray
     inside = np.flatnonzero(_poses_depths(local, root, world_rot, leg, coarse, query) > COARSE_CLEAR_M)
     if len(inside) == 0:
         return None, False
-    now = float(deepest(inside, unchanged, points)[0])
+    now = float(_mm(deepest(inside, unchanged, points)[0]))
     if now <= INSIDE_M:
         return None, False
     # every place measured on a few of the leg's vertices, the best few on all of them,
@@ -345,12 +345,15 @@ def straight_swings(motion: Motion, generated: Motion, contacts: np.ndarray, off
                 query = query or object_query(vertices, faces)
                 local_all = motion.rotation_matrices()
                 coarse, points = leg_points(motion.skeleton, COARSE_STRIDE), leg_points(motion.skeleton)
-            rough = _poses_depths(local_all[pick], motion.root_translation[pick], world_all[pick], leg, coarse[k], query)
+            # (depths at a millimetre: the add-on's float32 mesh and the evaluation's float64
+            # one make the same choices, see _clearing_place)
+            rough = _mm(_poses_depths(local_all[pick], motion.root_translation[pick], world_all[pick], leg, coarse[k],
+                                      query))
             if rough.max() <= COARSE_CLEAR_M:
                 continue
             pick = pick[rough > 0.0]   # the frames the few vertices find inside, measured on all of them
             local, root = local_all[pick], motion.root_translation[pick]
-            now = _poses_depths(local, root, world_all[pick], leg, points[k], query).max()
+            now = _mm(_poses_depths(local, root, world_all[pick], leg, points[k], query).max())
             if now <= INSIDE_M:
                 continue
             start, end = span_anchor(planned[:, k], a0, b0), span_anchor(planned[:, k], a1, b1)
@@ -358,7 +361,7 @@ def straight_swings(motion: Motion, generated: Motion, contacts: np.ndarray, off
             line = start + u[:, None] * (end - start)                         # (n, 2)
             bent = np.stack([_bent(joints_all[f], world_all[f], leg,
                                    np.array([[*(line[f - b0] - joints_all[f, leg[3], :2]), 0.0]]))[1][0] for f in pick])
-            straight = _poses_depths(local, root, bent, leg, points[k], query).max()
+            straight = _mm(_poses_depths(local, root, bent, leg, points[k], query).max())
             if not straight < now - TIE_M:
                 continue
             out[b0:a1, k] = line - (planned[b0:a1, k] - out[b0:a1, k])
