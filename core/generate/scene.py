@@ -145,7 +145,7 @@ def prepare_scene(request: GenerationRequest, models: InteractionModels) -> Prep
     distance = float(np.linalg.norm(start - centre))
     if distance > MAX_START_DISTANCE_M:
         raise InputError(
-            f"the character starts {distance:.1f} m from the object; the models learned approaches of at most "
+            f"the character starts {distance:.2f} m from the object; the models learned approaches of at most "
             f"{MAX_START_DISTANCE_M:.0f} m. Move the character closer."
         )
     if request.facing_deg is None:

@@ -311,7 +311,7 @@ def test_character_far_from_object():
     fresh_scene()
     chair, _ = add_chair((0.0, 12.0, 0.0))
     _character_and(chair)
-    _expect_error(bpy.ops.nifty.generate_sit, r"starts 12\.\d m from the object")
+    _expect_error(bpy.ops.nifty.generate_sit, r"starts 12\.\d+ m from the object")
 
 
 def test_armature_with_no_mappable_bones():

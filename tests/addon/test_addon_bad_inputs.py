@@ -235,7 +235,7 @@ CASES = [
     (nan_vertex, "NaN or inf"),
     (too_many_triangles, "'Chair' has .* triangles .*Decimate it"),
     (own_body, "is the body of the character"),
-    (too_far, r"starts 12\.\d m from the object"),
+    (too_far, r"starts 12\.\d+ m from the object"),
     (nan_guidance, "guidance strength must be a finite number"),
     (nan_cfg, "classifier-free guidance scale must be a finite number"),
     (nan_duration, "duration must be between 3 and 8 s"),
