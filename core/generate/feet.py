@@ -417,29 +417,33 @@ def foot_shifts(toes: np.ndarray, soles: np.ndarray, contacts: np.ndarray, fps: 
 
 def _one_sole_low(shifts: np.ndarray, soles: np.ndarray, contacts: np.ndarray, height: float) -> None:
     """Where both feet swing at once (``one_foot_down`` could not hold either), the lower
-    sole (over each such run of frames) is raised by the swings' lift to at most
-    ``height`` over the floor (or where it was generated, if higher): a foot stays near
-    the floor. shifts (F, 2, 3) in place;
+    sole is raised by the swings' lift to at most ``height`` over the floor (or where it
+    was generated, if higher): a foot stays near the floor. shifts (F, 2, 3) in place;
     soles (F, 2) heights before; contacts (F, 2) planted."""
     free = ~contacts[:, 0] & ~contacts[:, 1]
     if not free.any():
         return
     after = soles + shifts[..., 2]
-    frames = len(contacts)
-    for s, e in spans(free):
-        # one foot for the whole run: the lower on average, at a millimetre (two swings at
-        # their clearance are level, and a per-frame choice flipped on float rounding),
-        # else the one that lands sooner
-        mean = np.round(after[s:e].mean(0), 3)
-        if mean[0] != mean[1]:
-            k = int(np.argmin(mean))
-        else:
-            lands = [next((t for t in range(e, frames) if contacts[t, j]), frames) for j in range(2)]
-            k = int(np.argmin(lands))
-        f = np.arange(s, e)
-        limit = np.maximum(height, soles[f, k])
-        excess = np.maximum(0.0, after[f, k] - limit)
-        shifts[f, k, 2] -= np.minimum(excess, np.maximum(0.0, shifts[f, k, 2]))  # only the lift is taken back
+    f = np.flatnonzero(free)
+    # the lower foot in each frame, compared at a millimetre: two swings at their clearance
+    # are level, and the plain minimum flipped between them on float rounding (the add-on's
+    # and the evaluation's same candidate); level ones: the foot that lands sooner (one
+    # foot for the whole level run; per run throughout, the foot kept low slid along the
+    # floor: keyed sole skating 0.068 -> 0.087 on 100 library sits)
+    level = np.round(after[f, 0], 3) == np.round(after[f, 1], 3)
+    k = np.where(np.round(after[f, 0], 3) < np.round(after[f, 1], 3), 0, 1)
+    if level.any():
+        frames = len(contacts)
+        lands = np.full((frames, 2), frames)
+        for j in range(2):
+            nxt = frames
+            for t in range(frames - 1, -1, -1):
+                nxt = t if contacts[t, j] else nxt
+                lands[t, j] = nxt
+        k[level] = np.argmin(lands[f[level]], axis=1)
+    limit = np.maximum(height, soles[f, k])
+    excess = np.maximum(0.0, after[f, k] - limit)
+    shifts[f, k, 2] -= np.minimum(excess, np.maximum(0.0, shifts[f, k, 2]))  # only the lift is taken back
 
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
