@@ -52,6 +52,7 @@ CANDIDATE_LEAVES = 4  # leaves measured first to bound each point's distance
 FAST_BETA = 1.5  # first pass of contains()
 REFINE_BETA = 3.0  # second pass, for winding numbers within AMBIGUOUS of 0.5
 AMBIGUOUS = 0.25
+MAX_PIECE_BOXES = 256  # more closed pieces than this: no box prefilter in ``contains``
 METHODS = ("winding_number", "generalized_winding_number", "unsigned")
 
 
@@ -90,6 +91,8 @@ class MeshQuery:
         self._leaf_size = int(leaf_size)
         solid_piece = pieces.closed | (pieces.openness < SHEET_OPENNESS)
         self._solid_faces = solid_piece[pieces.label]
+        self._piece_label = pieces.label
+        self._solid_piece = solid_piece
         if not solid_piece.any():
             self._method = "unsigned"
         elif pieces.closed[solid_piece].all():
@@ -145,6 +148,33 @@ class MeshQuery:
             return np.zeros(p.shape[0])
         return winding_numbers(self._winding_tree, p, beta=self._beta, chunk=self._chunk)
 
+    @cached_property
+    def _piece_boxes(self) -> np.ndarray | None:
+        """(P, 2, 3) the solid pieces' bounding boxes (lower, upper corner), where every one
+        is closed and there are at most ``MAX_PIECE_BOXES``; else None. A closed piece's
+        winding number is exactly 0 outside its box, so a point outside every box is
+        outside the object (the space under a table's top, between its legs)."""
+        if self._method != "winding_number":
+            return None
+        pieces = np.flatnonzero(self._solid_piece)
+        if len(pieces) > MAX_PIECE_BOXES:
+            return None
+        boxes = []
+        for piece in pieces:
+            corners = self.vertices[self.faces[self._piece_label == piece].ravel()]
+            boxes.append((corners.min(0), corners.max(0)))
+        return np.array(boxes)
+
+    def _in_some_box(self, p: np.ndarray) -> np.ndarray:
+        """(N, 3) -> (N,) bool: inside (or on) some solid piece's box; all True without boxes."""
+        boxes = self._piece_boxes
+        if boxes is None:
+            return np.ones(len(p), dtype=bool)
+        inside = np.zeros(len(p), dtype=bool)
+        for lo, hi in boxes:
+            inside |= np.all((p >= lo) & (p <= hi), axis=1)
+        return inside
+
     def contains(self, points) -> np.ndarray:
         """(N, 3) points -> (N,) bool, True inside (winding number >= 0.5).
 
@@ -156,12 +186,18 @@ class MeshQuery:
         p = _as_points(points)
         if self._winding_tree is None or p.shape[0] == 0:
             return np.zeros(p.shape[0], dtype=bool)
-        w = winding_numbers(self._winding_tree, p, beta=FAST_BETA, chunk=self._chunk)
+        out = np.zeros(p.shape[0], dtype=bool)
+        ask = np.flatnonzero(self._in_some_box(p))   # (the others are outside: ``_piece_boxes``)
+        if len(ask) == 0:
+            return out
+        q = p[ask]
+        w = winding_numbers(self._winding_tree, q, beta=FAST_BETA, chunk=self._chunk)
         unsure = np.abs(w - 0.5) < AMBIGUOUS
         if unsure.any():
-            w[unsure] = winding_numbers(self._winding_tree, p[unsure], beta=max(REFINE_BETA, self._beta),
+            w[unsure] = winding_numbers(self._winding_tree, q[unsure], beta=max(REFINE_BETA, self._beta),
                                         chunk=self._chunk)
-        return w >= 0.5
+        out[ask] = w >= 0.5
+        return out
 
     def inside_depth(self, points) -> np.ndarray:
         """(N, 3) points -> (N,) float64 how deep each lies inside (0 outside): exactly

@@ -84,6 +84,21 @@ def test_inside_depth_is_the_signed_distance_inside_and_zero_outside():
     assert q.inside_depth(np.zeros((0, 3))).shape == (0,)
 
 
+def test_the_piece_boxes_skip_only_points_outside_every_closed_piece():
+    """A table is several closed pieces (top, legs): points outside every piece's box
+    (under the top, between the legs) are outside, the rest are tested; the same answer
+    as the winding number summed over every face."""
+    table = make_object("table", 2)
+    q = MeshQuery(table.vertices, table.faces)
+    assert q.method == "winding_number" and q._piece_boxes is not None and len(q._piece_boxes) > 1
+    rng = np.random.default_rng(3)
+    lo, hi = table.vertices.min(axis=0), table.vertices.max(axis=0)
+    points = rng.uniform(lo, hi, size=(600, 3))
+    _, w_ref = brute_force(q.vertices, q.faces, points)
+    assert np.array_equal(q.contains(points), w_ref >= 0.5)
+    assert (~q._in_some_box(points)).sum() > 300          # most of a table's box is air
+
+
 def test_random_triangle_soup_matches_brute_force():
     # Open, self-intersecting, every triangle its own piece: the hard case for bounds.
     rng = np.random.default_rng(4)
