@@ -42,6 +42,7 @@ from core.skeleton import JOINT_INDEX, forward_kinematics
 ARMS = tuple(tuple(JOINT_INDEX[f"{side}_{j}"] for j in ("shoulder", "elbow", "wrist")) for side in ("left", "right"))
 ELBOW_BACK = np.array([0.0, -1.0, 0.0])  # our T-pose faces +Y: an elbow bends out behind the arm
 POINTS = 4000
+REACH = 0.98  # a wrist target farther from its shoulder than this share of the arm is out of its reach
 
 
 @dataclass(frozen=True)
@@ -84,18 +85,30 @@ def _target(wrist: np.ndarray, surface: np.ndarray, config: GraspConfig,
     return out
 
 
+def _within_reach(targets: np.ndarray, arm: tuple[np.ndarray, float] | None) -> np.ndarray:
+    """(n, 3) wrist targets -> (n,) bool: within ``REACH`` of the arm's length from its
+    shoulder (``arm``: (shoulder (3,), length); None: all)."""
+    if arm is None:
+        return np.ones(len(targets), dtype=bool)
+    shoulder, length = arm
+    return np.linalg.norm(targets - shoulder, axis=-1) <= REACH * length
+
+
 def _opposite_pair(wrists: np.ndarray, points: np.ndarray, normals: np.ndarray,
-                   config: GraspConfig) -> np.ndarray | None:
+                   config: GraspConfig, arms=None) -> np.ndarray | None:
     """(2, 3) the targets nearest the two wrists (summed squares) that hold the object
     from opposite sides (module docstring), each from a surface sample within
-    ``regrip_m`` of its wrist; None where there is no such pair."""
+    ``regrip_m`` of its wrist (and within its arm's reach, where any is); None where
+    there is no such pair."""
     centre = 0.5 * (points.min(0) + points.max(0))
     targets = []
-    for w in wrists:
+    for k, w in enumerate(wrists):
         near = np.linalg.norm(points - w, axis=-1) <= config.regrip_m
         if not near.any():
             return None
-        targets.append(_target(w, points[near], config, normals[near]))
+        t = _target(w, points[near], config, normals[near])
+        reachable = _within_reach(t, None if arms is None else arms[k])
+        targets.append(t[reachable] if reachable.any() else t)
     off = [t[:, :2] - centre[:2] for t in targets]
     cost = (np.sum((targets[0] - wrists[0]) ** 2, -1)[:, None]
             + np.sum((targets[1] - wrists[1]) ** 2, -1)[None, :])
@@ -105,20 +118,31 @@ def _opposite_pair(wrists: np.ndarray, points: np.ndarray, normals: np.ndarray,
 
 
 def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = GraspConfig(),
-                  normals: np.ndarray | None = None) -> np.ndarray:
+                  normals: np.ndarray | None = None, arms=None) -> np.ndarray:
     """(2, 3) last-frame wrists, (P, 3) surface samples (and their outward normals, for
     moving the hands to opposite sides) -> (2, 3) where each wrist should end (NaN: it
-    stays)."""
+    stays). ``arms``: per arm (left, right) its shoulder (3,) and length (m), or None: a
+    wrist goes to the nearest point its arm can reach (measured on a library chair lift,
+    keyed: the right wrist went for the backrest's side, 5.7 cm past what the arm reaches
+    from where the body stands, and stopped there), the nearest point where it can reach
+    none within ``reach_m``."""
     tree = scipy.spatial.cKDTree(points)
     dist, idx = tree.query(wrists)
     if normals is not None and (dist <= config.reach_m).all() and not wrist_terms(points[idx][None], points)[1][0]:
-        pair = _opposite_pair(wrists, points, normals, config)
+        pair = _opposite_pair(wrists, points, normals, config, arms)
         if pair is not None:
             return pair
     out = np.full((2, 3), np.nan)
     for k in range(2):
-        if config.gap_m < dist[k] <= config.reach_m:
-            out[k] = _target(wrists[k], points[idx[k]][None], config)[0]
+        if not config.gap_m < dist[k] <= config.reach_m:
+            continue
+        out[k] = _target(wrists[k], points[idx[k]][None], config)[0]
+        if arms is not None and not _within_reach(out[k][None], arms[k])[0]:
+            near = np.flatnonzero(np.linalg.norm(points - wrists[k], axis=-1) <= config.reach_m)
+            t = _target(wrists[k], points[near], config)
+            reachable = _within_reach(t, arms[k])
+            if reachable.any():
+                out[k] = t[reachable][np.argmin(np.linalg.norm(t[reachable] - wrists[k], axis=-1))]
     return out
 
 
@@ -142,7 +166,10 @@ def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray 
             torch.from_numpy(np.asarray(motion.root_translation if root is None else root, np.float64)),
             np.asarray(motion.skeleton.offsets if offsets is None else offsets, np.float64))
         joints, world_rot = joints.numpy(), world_rot.numpy()
-    targets = wrist_targets(joints[-1, [a[2] for a in ARMS]], points, config, normals)
+    bones = np.asarray(motion.skeleton.offsets if offsets is None else offsets, np.float64)
+    arms = [(joints[-1, shoulder], float(np.linalg.norm(bones[elbow]) + np.linalg.norm(bones[wrist])))
+            for shoulder, elbow, wrist in ARMS]
+    targets = wrist_targets(joints[-1, [a[2] for a in ARMS]], points, config, normals, arms)
     if np.isnan(targets).all():
         return motion
     frames = motion.num_frames

@@ -137,3 +137,23 @@ def test_a_hand_hovering_over_a_stool_is_put_on_it_but_none_goes_below_the_low_h
     low = np.array([[-0.25, 0.0, 0.10], [0.25, 0.0, 0.12]])    # down by its legs: not lowered further
     got = wrist_targets(low, points, normals=normals)
     assert (got[:, 2] >= low[:, 2] - 1e-9).all()
+
+
+def test_a_wrist_goes_to_the_nearest_point_its_arm_can_reach():
+    """The wrist's nearest surface point lies beyond what its arm reaches from the
+    shoulder (a chair's backrest side, keyed: 5.7 cm short): it goes to the nearest point
+    within reach instead; without the arm it goes to the nearest point, as before."""
+    points = np.stack(np.meshgrid(np.linspace(0.0, 0.4, 41), [0.5], np.linspace(0.6, 1.2, 61)), -1).reshape(-1, 3)
+    wrist = np.array([[-0.5, 0.0, 0.0], [0.05, 0.42, 1.15]])       # the left far away: it stays
+    shoulder, length = np.array([0.3, 0.0, 1.0]), 0.55
+    config = GraspConfig()
+    plain = wrist_targets(wrist, points, config)
+    assert np.isnan(plain[0]).all()
+    assert np.linalg.norm(plain[1] - shoulder) > 0.98 * length          # the nearest point is out of reach
+    arms = [(np.array([-0.3, 0.0, 1.0]), length), (shoulder, length)]
+    reached = wrist_targets(wrist, points, config, arms=arms)
+    assert np.isnan(reached[0]).all()
+    assert np.linalg.norm(reached[1] - shoulder) <= 0.98 * length
+    # on the object (backed off by the gap) and no farther from the wrist than it must be
+    assert np.min(np.linalg.norm(points - reached[1], axis=-1)) <= config.gap_m + 1e-6
+    assert np.linalg.norm(reached[1] - wrist[1]) <= config.reach_m + config.gap_m
