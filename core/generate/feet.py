@@ -409,17 +409,19 @@ def foot_shifts(toes: np.ndarray, soles: np.ndarray, contacts: np.ndarray, fps: 
             shifts[a:b, k] = span
         for (_, b, before), (a, _, after) in zip(held, held[1:]):
             _lift_swing(shifts[b:a, k], soles[b:a, k], xy[b:a], xy[b - 1] + before[-1, :2], xy[a] + after[0, :2], fps, config)
-    _one_sole_low(shifts, soles, contacts, config.both_swing_height)
+    _one_sole_low(shifts, soles, contacts, config.both_swing_height, toes[..., :2])
     for k in range(2):  # no sole below the floor, planted or not
         shifts[:, k, 2] = np.maximum(shifts[:, k, 2], -soles[:, k])
     return shifts
 
 
-def _one_sole_low(shifts: np.ndarray, soles: np.ndarray, contacts: np.ndarray, height: float) -> None:
+def _one_sole_low(shifts: np.ndarray, soles: np.ndarray, contacts: np.ndarray, height: float,
+                  toe_xy: np.ndarray | None = None) -> None:
     """Where both feet swing at once (``one_foot_down`` could not hold either), the lower
     sole is raised by the swings' lift to at most ``height`` over the floor (or where it
     was generated, if higher): a foot stays near the floor. shifts (F, 2, 3) in place;
-    soles (F, 2) heights before; contacts (F, 2) planted."""
+    soles (F, 2) heights before; contacts (F, 2) planted; toe_xy (F, 2, 2) the toes before
+    the shifts (which of two level feet moves less)."""
     free = ~contacts[:, 0] & ~contacts[:, 1]
     if not free.any():
         return
@@ -427,20 +429,15 @@ def _one_sole_low(shifts: np.ndarray, soles: np.ndarray, contacts: np.ndarray, h
     f = np.flatnonzero(free)
     # the lower foot in each frame, compared at a millimetre: two swings at their clearance
     # are level, and the plain minimum flipped between them on float rounding (the add-on's
-    # and the evaluation's same candidate); level ones: the foot that lands sooner (one
-    # foot for the whole level run; per run throughout, the foot kept low slid along the
-    # floor: keyed sole skating 0.068 -> 0.087 on 100 library sits)
+    # and the evaluation's same candidate); of level ones the slower (a foot kept low while
+    # it travels slides: the one landing sooner, or one foot per run, raised the keyed sole
+    # skating of 100 library sits 0.068 -> 0.076 / 0.087)
     level = np.round(after[f, 0], 3) == np.round(after[f, 1], 3)
     k = np.where(np.round(after[f, 0], 3) < np.round(after[f, 1], 3), 0, 1)
-    if level.any():
-        frames = len(contacts)
-        lands = np.full((frames, 2), frames)
-        for j in range(2):
-            nxt = frames
-            for t in range(frames - 1, -1, -1):
-                nxt = t if contacts[t, j] else nxt
-                lands[t, j] = nxt
-        k[level] = np.argmin(lands[f[level]], axis=1)
+    if level.any() and toe_xy is not None:
+        moved = toe_xy + shifts[..., :2]
+        speed = np.round(np.linalg.norm(np.gradient(moved, axis=0), axis=-1), 3)   # (F, 2) m per frame
+        k[level] = np.where(speed[f[level], 1] < speed[f[level], 0], 1, 0)
     limit = np.maximum(height, soles[f, k])
     excess = np.maximum(0.0, after[f, k] - limit)
     shifts[f, k, 2] -= np.minimum(excess, np.maximum(0.0, shifts[f, k, 2]))  # only the lift is taken back
