@@ -48,7 +48,7 @@ def main(argv=None) -> int:
     sets = {"lib": lambda: scenes_from_library("sit", 100, start, skeleton.offsets, 0),
             "gen": lambda: ek._generalisation_scenes("sit", 20, 0, start, skeleton.offsets)}
     rows = []
-    for name in [args.scene]:
+    for name in [args.scene]:   # (one per run, see above)
         which, index = name.split(":")
         test = sets[which]()[int(index)]
         for o in list(bpy.data.objects):
@@ -77,12 +77,8 @@ def main(argv=None) -> int:
         tiles.append(render_frames(bpy, scene, tuple(args.frames)))
         rows.append(np.concatenate(tiles, axis=1))
         print(f"  {name} {test.kind}: rendered frames {args.frames}", flush=True)
-    gap = np.full((6, rows[0].shape[1], 3), 255, np.uint8)
-    parts = [rows[0]]
-    for r in rows[1:]:
-        parts += [gap, r]
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_png(args.out, np.ascontiguousarray(np.concatenate(parts, axis=0)))
+    write_png(args.out, np.ascontiguousarray(rows[0]))
     print(f"wrote {args.out}", flush=True)
     sys.stdout.flush()
     os._exit(0)

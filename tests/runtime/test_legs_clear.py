@@ -34,6 +34,24 @@ def _solid_seat(motion):
     return np.asarray(block.vertices), np.asarray(block.faces)
 
 
+def _with_block(chair_v, chair_f, centre_xy, size, height):
+    """The chair's mesh and a block of ``size`` x ``size`` x ``height`` standing at
+    ``centre_xy``; the block's own query."""
+    block = trimesh.creation.box(extents=(size, size, height))
+    block.apply_translation([centre_xy[0], centre_xy[1], height / 2])
+    v = np.concatenate([chair_v, block.vertices])
+    f = np.concatenate([chair_f, np.asarray(block.faces) + len(chair_v)])
+    return v, f, MeshQuery(np.asarray(block.vertices, np.float64), np.asarray(block.faces))
+
+
+def _deepest(motion, query, k, frames) -> float:
+    """Leg ``k``'s deepest vertex inside ``query`` over ``frames``."""
+    _, world = motion.forward_kinematics()
+    points = leg_points(motion.skeleton)[k]
+    return max(_exact_depths(motion.rotation_matrices()[g], motion.root_translation[g], world[g][None],
+                             LEGS[k], points, query)[0] for g in frames)
+
+
 def test_legs_inside_a_solid_seat_are_moved_out_of_it():
     """The feet placed where the legs go least deep; the body above the hips stays."""
     raw = generated("sit")
@@ -108,19 +126,8 @@ def test_a_foot_planted_in_a_solid_object_on_the_way_is_moved_out_of_it():
     k, (a, b) = next((k, ab) for k in range(2) for ab in spans(plain.contacts[:, k])
                      if ab[1] < raw.num_frames and ab[0] > 0 and ab[1] - ab[0] >= 6)
     mid = (a + b - 1) // 2
-    toe = joints[mid, LEGS[k][3]]
-    block = trimesh.creation.box(extents=(0.15, 0.15, 0.3))
-    block.apply_translation([toe[0], toe[1], 0.15])
-    v = np.concatenate([chair_v, block.vertices])
-    f = np.concatenate([chair_f, np.asarray(block.faces) + len(chair_v)])
-    query = MeshQuery(np.asarray(block.vertices, np.float64), np.asarray(block.faces))
-
-    def depth(motion):
-        """the leg's deepest vertex in the block over the span's frames"""
-        _, world = motion.forward_kinematics()
-        points = leg_points(motion.skeleton)[k]
-        return max(_exact_depths(motion.rotation_matrices()[g], motion.root_translation[g], world[g][None],
-                                 LEGS[k], points, query)[0] for g in range(a, b))
+    v, f, query = _with_block(chair_v, chair_f, joints[mid, LEGS[k][3], :2], 0.15, 0.3)
+    depth = lambda motion: _deepest(motion, query, k, range(a, b))  # noqa: E731  (over the span)
 
     before = depth(plain.motion)
     assert before > 0.05                                       # the foot stands in the block (measured: 7.2 cm)
@@ -158,18 +165,8 @@ def test_a_swing_through_a_solid_object_goes_straight_between_its_holds():
     b0, a1, dev, frame, normal = best
     assert abs(dev) > 0.07
     centre = joints[frame, toe_joint, :2] + np.sign(dev) * 0.04 * normal   # beyond the bulge, off the chord
-    block = trimesh.creation.box(extents=(0.1, 0.1, 0.2))
-    block.apply_translation([centre[0], centre[1], 0.1])
-    v = np.concatenate([chair_v, block.vertices])
-    f = np.concatenate([chair_f, np.asarray(block.faces) + len(chair_v)])
-    query = MeshQuery(np.asarray(block.vertices, np.float64), np.asarray(block.faces))
-
-    def depth(motion):
-        """the leg's deepest vertex in the block over the swing"""
-        _, world = motion.forward_kinematics()
-        points = leg_points(motion.skeleton)[k]
-        return max(_exact_depths(motion.rotation_matrices()[g], motion.root_translation[g], world[g][None],
-                                 LEGS[k], points, query)[0] for g in range(b0, a1))
+    v, f, query = _with_block(chair_v, chair_f, centre, 0.1, 0.2)
+    depth = lambda motion: _deepest(motion, query, k, range(b0, a1))  # noqa: E731  (over the swing)
 
     before = depth(plain.motion)
     assert before > 0.03                                       # measured: 4.2 cm, one frame (the foot covers 10 cm a frame)
