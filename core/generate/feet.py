@@ -360,9 +360,10 @@ def _lift_swing(shift: np.ndarray, soles: np.ndarray, xy: np.ndarray, lift_off: 
     """A step's swing lifts the foot and moves it while it is up: between two planted spans
     that lie ``min_step`` apart, the sole keeps at least ``swing_clearance`` over the floor,
     reached by a quarter sine within ``swing_ramp_s`` of lift-off and of touch-down (a
-    swing shorter than two ramps: sin(pi t), t from 0 at lift-off to 1 at touch-down), and the toe travels the swing's path
-    re-timed so that it leaves and meets the floor vertically: it covers the path's length
-    by ``smootherstep`` while the lift is above half its height. The generated walk
+    swing shorter than two ramps: sin(pi t), t from 0 at lift-off to 1 at touch-down),
+    and the toe travels the swing's path re-timed so that it leaves and meets the floor
+    vertically: it covers the path's length by ``smootherstep`` while the lift is above
+    half its height. The generated walk
     shuffles (its swing foot barely leaves the floor, measured: the sole under 2.5 cm while
     moving at 4-7 cm per frame, where real CMU walking keeps it there at 0.14): no holding
     of planted feet repairs that.
@@ -416,7 +417,7 @@ def foot_shifts(toes: np.ndarray, soles: np.ndarray, contacts: np.ndarray, fps: 
 
 
 def _one_sole_low(shifts: np.ndarray, soles: np.ndarray, contacts: np.ndarray, height: float,
-                  toe_xy: np.ndarray | None = None) -> None:
+                  toe_xy: np.ndarray) -> None:
     """Where both feet swing at once (``one_foot_down`` could not hold either), the lower
     sole is raised by the swings' lift to at most ``height`` over the floor (or where it
     was generated, if higher): a foot stays near the floor. shifts (F, 2, 3) in place;
@@ -434,7 +435,7 @@ def _one_sole_low(shifts: np.ndarray, soles: np.ndarray, contacts: np.ndarray, h
     # skating of 100 library sits 0.068 -> 0.076 / 0.087)
     level = np.round(after[f, 0], 3) == np.round(after[f, 1], 3)
     k = np.where(np.round(after[f, 0], 3) < np.round(after[f, 1], 3), 0, 1)
-    if level.any() and toe_xy is not None:
+    if level.any():
         moved = toe_xy + shifts[..., :2]
         speed = np.round(np.linalg.norm(np.gradient(moved, axis=0), axis=-1), 3)   # (F, 2) m per frame
         k[level] = np.where(speed[f[level], 1] < speed[f[level], 0], 1, 0)

@@ -48,14 +48,13 @@ def _finish_sit(motion: Motion, vertices: np.ndarray, faces: np.ndarray, settle_
     deep inside the object."""
     lift = seat_lift(motion, vertices, faces) if settle_seat else None
     feet = finish_feet(motion, pelvis_lift=lift)
-    # the shins out of a solid base (an armchair's, a sofa's, a yoga ball): measured on the
-    # finished legs, the feet moved and the pass run again (once more where that left some in)
-    offsets, deep = None, False
-    # the feet's holds on the way in first (a foot planted under the seat's front) and the
-    # swings between them (a foot's path curving through the base), then the last frame's
+    # the legs out of a solid object (an armchair's base, a sofa's, a yoga ball), measured
+    # on the finished legs and the feet's pass run again with the feet moved: on the way in
+    # first (a foot planted under the seat's front, a swing whose path curves through the
+    # base), then in the last frame
     holds = hold_offsets(feet.motion, feet.contacts, vertices, faces)
     swings = straight_swings(feet.motion, motion, feet.contacts, holds, vertices, faces)
-    offsets = swings if swings is not None else holds
+    offsets, deep = (swings if swings is not None else holds), False
     if offsets is not None:
         feet = finish_feet(motion, pelvis_lift=lift, toe_offsets=offsets)
     for _ in range(LEG_ROUNDS):

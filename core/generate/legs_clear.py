@@ -259,6 +259,14 @@ def leg_offsets(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
     return LegPlacement(sit_ease(motion)[:, None, None] * moves[None], deep)
 
 
+def _measuring(motion: Motion, vertices: np.ndarray, faces: np.ndarray, query: MeshQuery | None):
+    """What the way-in passes measure with, built once the first leg comes near the object:
+    (the object's query, the motion's local rotations (F, 22, 3, 3), the legs' coarse and
+    full ``leg_points``)."""
+    return (query or object_query(vertices, faces), motion.rotation_matrices(),
+            leg_points(motion.skeleton, COARSE_STRIDE), leg_points(motion.skeleton))
+
+
 def hold_offsets(motion: Motion, contacts: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
                  query: MeshQuery | None = None) -> np.ndarray | None:
     """(F, 2, 2) horizontal toe offsets that move the feet's planted holds before the last
@@ -269,9 +277,9 @@ def hold_offsets(motion: Motion, contacts: np.ndarray, vertices: np.ndarray, fac
     armchair, scene 16 of the keyed evaluation: the right toe planted 5 cm inside the
     base for 0.4 s, the shin 9-11 cm in, 1-2 s before the end, while the last frame was
     clear). Each such span is searched as ``leg_offsets`` searches the last one (its
-    frames every ``SPAN_STRIDE``-th); the offset holds over the span and moves by ``smootherstep`` over the swings
-    either side to its neighbours' (0 for a hold left where it is, and for the span that
-    reaches the last frame: ``leg_offsets``'s). motion: the finished sit (world frame, floor
+    frames every ``SPAN_STRIDE``-th); the offset holds over the span and moves by
+    ``smootherstep`` over the swings either side to its neighbours' (0 for a hold left
+    where it is, and for the span that reaches the last frame: ``leg_offsets``'s). motion: the finished sit (world frame, floor
     at z = 0); contacts (F, 2): its planted frames (``FinishedFeet.contacts``)."""
     from core.generate.feet import spans
 
@@ -295,9 +303,7 @@ def hold_offsets(motion: Motion, contacts: np.ndarray, vertices: np.ndarray, fac
                 values.append(np.zeros(2))
                 continue
             if coarse is None:
-                query = query or object_query(vertices, faces)
-                local_all = motion.rotation_matrices()
-                coarse, points = leg_points(motion.skeleton, COARSE_STRIDE), leg_points(motion.skeleton)
+                query, local_all, coarse, points = _measuring(motion, vertices, faces, query)
             shift, _ = _clearing_place(joints_all[pick], world_all[pick], local_all[pick], root_all[pick], k,
                                        points[k], coarse[k], query)
             values.append(np.zeros(2) if shift is None else shift)
@@ -342,9 +348,7 @@ def straight_swings(motion: Motion, generated: Motion, contacts: np.ndarray, off
             if len(pick) == 0:
                 continue
             if coarse is None:
-                query = query or object_query(vertices, faces)
-                local_all = motion.rotation_matrices()
-                coarse, points = leg_points(motion.skeleton, COARSE_STRIDE), leg_points(motion.skeleton)
+                query, local_all, coarse, points = _measuring(motion, vertices, faces, query)
             # (depths at a millimetre: the add-on's float32 mesh and the evaluation's float64
             # one make the same choices, see _clearing_place)
             rough = _mm(_poses_depths(local_all[pick], motion.root_translation[pick], world_all[pick], leg, coarse[k],
