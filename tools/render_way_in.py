@@ -3,10 +3,10 @@
 sit-down seen from the side and from above: where the feet stand and swing beside a
 solid seat.
 
-    python tools/render_way_in.py [--scene lib:16] [--frames 93 99 105] [--out docs/way_in.png]
+    python tools/render_way_in.py [--action sit] [--scene lib:16] [--frames 93 99 105] [--out docs/way_in.png]
 
-``lib:N``: the N-th of the 100 library sit scenes; ``gen:N``: the N-th of the 20
-generalisation ones. One row: the frames from the side, then from above (one scene per
+``lib:N``: the N-th of the 100 library scenes of the action; ``gen:N``: the N-th of its
+20 generalisation ones (``--action lift``: a lift's last frames, the hands at the object). One row: the frames from the side, then from above (one scene per
 run: a second character keyed in the same Blender session did not render). Run it per
 scene and on two versions of the code, and stack the rows (``tools/render_seat_side.py
 --stack``).
@@ -28,6 +28,7 @@ REPO = Path(__file__).resolve().parents[1]
 def main(argv=None) -> int:
     sys.path.insert(0, str(REPO / "tools"))
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--action", choices=("sit", "lift"), default="sit")
     p.add_argument("--scene", default="lib:16")
     p.add_argument("--frames", nargs="+", type=int, default=[96, 105, 114])
     p.add_argument("--out", type=Path, default=REPO / "docs" / "way_in.png")
@@ -44,9 +45,9 @@ def main(argv=None) -> int:
 
     scene = _scene(bpy, resolution=(260, 260))
     skeleton = Skeleton.template()
-    start = load_models("sit").start_pose.state(skeleton).numpy()
-    sets = {"lib": lambda: scenes_from_library("sit", 100, start, skeleton.offsets, 0),
-            "gen": lambda: ek._generalisation_scenes("sit", 20, 0, start, skeleton.offsets)}
+    start = load_models(args.action).start_pose.state(skeleton).numpy()
+    sets = {"lib": lambda: scenes_from_library(args.action, 100, start, skeleton.offsets, 0),
+            "gen": lambda: ek._generalisation_scenes(args.action, 20, 0, start, skeleton.offsets)}
     rows = []
     for name in [args.scene]:   # (one per run, see above)
         which, index = name.split(":")
@@ -63,7 +64,7 @@ def main(argv=None) -> int:
         s = scene.nifty
         s.target, s.character, s.object_front = obj, rig, "AUTO"
         s.candidates, s.seed, s.clean_up_feet = 10, int(index), True
-        job = job_mod.new_job(bpy.context, "sit", generator=job_mod.nifty_steps)
+        job = job_mod.new_job(bpy.context, args.action, generator=job_mod.nifty_steps)
         job.run()
         job.apply(bpy.context)
         # framed between the object and where the character is in the middle frame

@@ -10,9 +10,11 @@ palm), the correction faded in over the last ``fade_s`` with a smootherstep, so 
 keeps the path it took and lands where it was going. Each arm follows by two-bone IK
 (shoulder fixed, the elbow kept in its bending plane, the hand keeping its orientation,
 as the legs in ``feet.py``). A wrist farther than ``reach_m`` was not reaching for the
-object and stays where it is, and no wrist is moved down below ``low_m`` (a hand pushed
-down onto a 12 cm parcel put its fingers through the floor: the floor's pass has already
-run; over a stool's seat or a box's top a hand hovering a few cm up is put on it).
+object and stays where it is, and no wrist is moved down below ``low_m``. A hand that the
+move would put through the floor is pitched up, about the axis across it, just far enough
+to keep it ``hand_clear_m`` over the floor (``HAND_BOX``: a 12 cm parcel's
+hands, pushed down with their orientation kept, had their fingers through the floor, and
+held above, 6-7 cm off its top, they missed it: generalisation lifts, 2026-12-24).
 
 Both hands hold the object from opposite sides (``core.generate.hands``' test, the lift
 measure's): where both wrists reach for it but their nearest surface points lie on one
@@ -37,25 +39,41 @@ from core.generate.hands import wrist_terms
 from core.motion.motion import Motion
 from core.objects.point_cloud import face_areas, points_from_barycentric, sample_surface
 from core.rotations import quat_from_matrix
-from core.skeleton import JOINT_INDEX, forward_kinematics
+from core.skeleton import JOINT_INDEX, PARENTS, forward_kinematics
 
 ARMS = tuple(tuple(JOINT_INDEX[f"{side}_{j}"] for j in ("shoulder", "elbow", "wrist")) for side in ("left", "right"))
 ELBOW_BACK = np.array([0.0, -1.0, 0.0])  # our T-pose faces +Y: an elbow bends out behind the arm
 POINTS = 4000
 REACH = 0.98  # a wrist target farther from its shoulder than this share of the arm is out of its reach
+# wrist to fingertip, as a share of the upper arm plus forearm: 0.36-0.40 over the body
+# template's eight shapes (the farthest vertex skinned mostly to the wrist), the longest kept
+HAND_SHARE = 0.40
+# the hand's box about the wrist, in the wrist's rest frame, as shares of the hand's length:
+# along the forearm, forward (+Y: the thumb) and up (+Z: the fingers hang below the palm),
+# over the same eight shapes' vertices skinned to the wrist (average male: 0.196 m long,
+# 5.3 cm back, 9.1 forward, 6.8 down, 1.8 up)
+HAND_BOX = ((0.0, 1.0), (-0.30, 0.48), (-0.37, 0.10))
+PITCH_STEPS = np.radians(np.arange(0.0, 91.0, 5.0))   # the hand's turns tried, smallest first
+SPINE = tuple(JOINT_INDEX[j] for j in ("spine1", "spine2", "spine3"))   # bent evenly to reach lower
+# the back's forward bends tried (summed over the three), smallest first: a 12 cm parcel's
+# grasp was 2-4 cm beyond the keyed arms from shoulders 0.63-0.69 m up
+BEND_STEPS = np.radians(np.arange(2.5, 30.1, 2.5))
 
 
 @dataclass(frozen=True)
 class GraspConfig:
     """reach_m: a wrist within this of the surface in the last frame is reaching for it;
-    gap_m: where it ends (m off the surface); fade_s: the correction fades in over this."""
+    gap_m: where it ends (m off the surface); fade_s: the correction fades in over this;
+    low_m: no wrist moved below this height (m); hand_clear_m: a moved hand kept this far
+    over the floor (m)."""
 
     reach_m: float = 0.20
     gap_m: float = 0.03
     fade_s: float = 0.6
-    low_m: float = 0.25
+    low_m: float = 0.10
     regrip_m: float = 0.30
     opposite_m2: float = 0.004
+    hand_clear_m: float = 0.01
 
 
 def surface_samples(vertices: np.ndarray, faces: np.ndarray, count: int = POINTS) -> tuple[np.ndarray, np.ndarray]:
@@ -77,8 +95,7 @@ def _target(wrist: np.ndarray, surface: np.ndarray, config: GraspConfig,
     """(3,) a wrist, (n, 3) surface points -> (n, 3) where the wrist ends for each: the
     point backed off by ``gap_m`` towards the wrist (or along ``normals`` (n, 3), for a hand
     moved to another grip), and not below the wrist's own height where that is under
-    ``low_m``, nor below ``low_m`` otherwise (pushed down at a flat parcel, the hand's
-    fingers went through the floor: generalisation lifts, 2026-12-18)."""
+    ``low_m``, nor below ``low_m`` otherwise (module docstring)."""
     away = wrist - surface if normals is None else normals
     out = surface + config.gap_m * away / np.maximum(np.linalg.norm(away, axis=-1, keepdims=True), 1e-12)
     out[:, 2] = np.maximum(out[:, 2], min(float(wrist[2]), config.low_m))
@@ -146,6 +163,84 @@ def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = 
     return out
 
 
+def _hand_over_floor(wrist_rot: np.ndarray, forearm: np.ndarray, wrist_z: np.ndarray,
+                     hand_m: float, clear_m: float) -> np.ndarray:
+    """(N, 3, 3) the hand's world rotations, (3,) its forearm's rest offset (the hand
+    continues it in the rest pose), (N,) the wrist's height -> (N, 3, 3) world rotations
+    to apply on top: the hand turned up, about the horizontal axis across it, by the
+    smallest of ``PITCH_STEPS`` that keeps its box (``HAND_BOX``, ``hand_m`` long)
+    ``clear_m`` over the floor (the highest-reaching one where none does); the identity
+    where it already is."""
+    u = forearm / np.linalg.norm(forearm)
+    box = np.array([[a * u + f * np.array([0.0, 1.0, 0.0]) + z * np.array([0.0, 0.0, 1.0])
+                     for a in HAND_BOX[0] for f in HAND_BOX[1] for z in HAND_BOX[2]]]) * hand_m   # (1, 8, 3)
+    corners = np.einsum("nij,nkj->nki", wrist_rot, np.broadcast_to(box, (len(wrist_rot), 8, 3)))
+    out = np.broadcast_to(np.eye(3), wrist_rot.shape).copy()
+    low = np.flatnonzero(wrist_z + corners[..., 2].min(-1) < clear_m)
+    for i in low:
+        along = wrist_rot[i] @ u
+        axis = np.cross(along, [0.0, 0.0, 1.0])
+        if np.linalg.norm(axis) < 1e-6:    # the hand straight down: turned about its palm's across axis
+            axis = wrist_rot[i] @ np.cross(u, [0.0, 0.0, 1.0])
+        axis /= np.linalg.norm(axis)
+        turns = [_axis_rotation(axis, angle) for angle in PITCH_STEPS]
+        heights = [wrist_z[i] + (corners[i] @ t.T)[:, 2].min() for t in turns]
+        clear = [k for k, h in enumerate(heights) if h >= clear_m]
+        out[i] = turns[clear[0] if clear else int(np.argmax(heights))]
+    return out
+
+
+def _below(joint: int) -> list[int]:
+    """The joint and every joint under it in the skeleton."""
+    out = [joint]
+    for j in range(joint + 1, len(PARENTS)):
+        if PARENTS[j] in out:
+            out.append(j)
+    return out
+
+
+def _bent_joints(joints: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
+    """(22, 3) joints -> (22, 3) with the back bent by ``angle`` (rad) about ``axis``
+    (``SPINE`` evenly)."""
+    out = joints.copy()
+    turn = _axis_rotation(axis, angle / len(SPINE))
+    for j in SPINE:
+        below = _below(j)[1:]
+        out[below] = out[j] + (out[below] - out[j]) @ turn.T
+    return out
+
+
+def reach_bend(joints: np.ndarray, targets: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """(22, 3) the last pose's joints, (2, 3) wrist targets (NaN: none), (2,) arm lengths
+    -> (axis (3,), angle rad) the back's bend towards the targets that brings each within
+    ``REACH`` of its arm from its shoulder (module docstring), or None where they already
+    are (or no bend brings them closer)."""
+    arms = [k for k in range(2) if not np.isnan(targets[k]).any()]
+    shoulders = [ARMS[k][0] for k in arms]
+
+    def short(j):   # (22, 3) -> the largest distance beyond reach, m
+        return max(np.linalg.norm(targets[k] - j[s]) - REACH * lengths[k] for k, s in zip(arms, shoulders))
+
+    if not arms or short(joints) <= 0.0:
+        return None
+    towards = np.mean(targets[arms], axis=0) - joints[SPINE[0]]
+    towards[2] = 0.0
+    if np.linalg.norm(towards) < 1e-6:
+        return None
+    axis = np.cross([0.0, 0.0, 1.0], towards / np.linalg.norm(towards))   # the back turns towards them
+    shortfalls = [short(_bent_joints(joints, axis, a)) for a in BEND_STEPS]
+    within = [i for i, x in enumerate(shortfalls) if x <= 0.0]
+    best = within[0] if within else int(np.argmin(shortfalls))
+    return (axis, float(BEND_STEPS[best])) if shortfalls[best] < short(joints) else None
+
+
+def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """(3, 3) the rotation by ``angle`` (rad) about the unit ``axis``: turns a direction
+    along x towards (axis x x)."""
+    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * k @ k
+
+
 def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray | None,
                  config: GraspConfig = GraspConfig(), offsets: np.ndarray | None = None,
                  root: np.ndarray | None = None) -> Motion:
@@ -177,6 +272,18 @@ def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray 
     f = np.arange(frames - n, frames)
     weight = smootherstep(np.linspace(0.0, 1.0, n))[:, None]                 # 0 .. 1 over the fade
     world_rot = world_rot.copy()
+    bend = reach_bend(joints[-1], targets, np.array([a[1] for a in arms]))
+    if bend is not None:
+        axis, angle = bend
+        # a wrist already on the object is held where it was while the back bends
+        targets = np.where(np.isnan(targets), joints[-1, [a[2] for a in ARMS]], targets)
+        for i, frame in enumerate(f):
+            for j in SPINE:     # each spine joint turns by its share, and everything under it with it
+                world_rot[frame, _below(j)] = _axis_rotation(axis, angle * weight[i, 0] / len(SPINE)) @ world_rot[frame, _below(j)]
+        root_path = np.asarray(motion.root_translation if root is None else root, np.float64)
+        joints = joints.copy()
+        joints[f] = forward_kinematics(torch.from_numpy(local_from_world(world_rot[f])),
+                                       torch.from_numpy(root_path[f]), bones)[0].numpy()
     for k, (shoulder, elbow, wrist) in enumerate(ARMS):
         if np.isnan(targets[k]).any():
             continue
@@ -185,9 +292,12 @@ def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray 
         _, _, r_upper, r_lower = two_bone_ik(joints[f, shoulder], joints[f, elbow], joints[f, wrist], goal, hint)
         world_rot[f, shoulder] = r_upper @ world_rot[f, shoulder]
         world_rot[f, elbow] = r_lower @ world_rot[f, elbow]
-        # world_rot[f, wrist] stays: the hand keeps its orientation
+        # the hand keeps its orientation, unless that would put it through the floor
+        hand = HAND_SHARE * (np.linalg.norm(bones[elbow]) + np.linalg.norm(bones[wrist]))
+        world_rot[f, wrist] = _hand_over_floor(world_rot[f, wrist], bones[wrist], goal[:, 2], hand,
+                                               config.hand_clear_m) @ world_rot[f, wrist]
     local = motion.rotation_matrices()
     new_local = local_from_world(world_rot)
-    arms = [j for arm in ARMS for j in arm]
-    local[:, arms] = new_local[:, arms]
+    changed = [j for arm in ARMS for j in arm] + (list(SPINE) if bend is not None else [])
+    local[:, changed] = new_local[:, changed]
     return Motion(quat_from_matrix(local), motion.root_translation.copy(), motion.skeleton, motion.fps)

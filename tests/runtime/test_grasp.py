@@ -5,8 +5,14 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from core.generate.grasp import ARMS, GraspConfig, finish_grasp, wrist_targets
+from core.body.skinning import skin
+from core.body.template import load_body_shape
+from core.factory.metrics.hands import both_hands_on
+from core.factory.metrics.object_geometry import object_geometry
+from core.generate.feet import local_from_world
+from core.generate.grasp import ARMS, SPINE, GraspConfig, _axis_rotation, _below, finish_grasp, reach_bend, wrist_targets
 from core.motion.motion import Motion
+from core.rotations import quat_from_matrix
 from core.skeleton import Skeleton
 
 
@@ -134,7 +140,7 @@ def test_a_hand_hovering_over_a_stool_is_put_on_it_but_none_goes_below_the_low_h
     over = np.array([[-0.19, 0.0, 0.75], [0.19, 0.0, 0.75]])   # 10 cm over the seat's two sides
     got = wrist_targets(over, points, normals=normals)
     assert (got[:, 2] < 0.70).all()                             # lowered onto it
-    low = np.array([[-0.25, 0.0, 0.10], [0.25, 0.0, 0.12]])    # down by its legs: not lowered further
+    low = np.array([[-0.25, 0.0, 0.06], [0.25, 0.0, 0.08]])    # down by its legs: not lowered further
     got = wrist_targets(low, points, normals=normals)
     assert (got[:, 2] >= low[:, 2] - 1e-9).all()
 
@@ -157,3 +163,50 @@ def test_a_wrist_goes_to_the_nearest_point_its_arm_can_reach():
     # on the object (backed off by the gap) and no farther from the wrist than it must be
     assert np.min(np.linalg.norm(points - reached[1], axis=-1)) <= config.gap_m + 1e-6
     assert np.linalg.norm(reached[1] - wrist[1]) <= config.reach_m + config.gap_m
+
+
+def stooping(lean_deg: float = 40.0, height: float = 0.23, frames: int = 40) -> Motion:
+    """Bent forward ``lean_deg`` at the lower back, the arms hanging straight down (wrists
+    0.19 m up), the pelvis ``height`` up, walking forward 1 cm a frame."""
+    world = np.broadcast_to(np.eye(3), (frames, 22, 3, 3)).copy()
+    world[:, _below(SPINE[0])] = _axis_rotation(np.array([-1.0, 0.0, 0.0]), np.radians(lean_deg))
+    for k, sign in ((0, -1.0), (1, 1.0)):
+        world[:, _below(ARMS[k][0])] = _axis_rotation(np.array([0.0, 1.0, 0.0]), sign * np.pi / 2)
+    root = np.stack([np.zeros(frames), 0.01 * np.arange(frames), np.full(frames, height)], axis=1)
+    return Motion(quat_from_matrix(local_from_world(world)), root, Skeleton.template())
+
+
+def test_a_flat_parcel_out_of_the_arms_reach_bends_the_back_and_keeps_the_hands_over_the_floor():
+    """A 12 cm parcel just in front of hands hanging 19 cm up: the grasp on its two sides
+    lies 4-5 cm beyond the arms' reach (generalisation lifts, keyed: the wrists stayed
+    5-7 cm off it). The back bends to bring it within reach, both wrists land on it, and
+    the hands, which hung straight down, are turned up so that no vertex of the body's
+    hand goes through the floor."""
+    motion = stooping()
+    joints = motion.joints()
+    parcel = trimesh.creation.box(extents=(0.3, 0.3, 0.12))
+    parcel.apply_translation([0.0, joints[-1, ARMS[0][2], 1] + 0.2, 0.06])
+    points, normals = _surface(parcel)
+    bones = motion.skeleton.offsets
+    lengths = np.array([np.linalg.norm(bones[e]) + np.linalg.norm(bones[w]) for _, e, w in ARMS])
+    arms = [(joints[-1, s], lengths[k]) for k, (s, _, _) in enumerate(ARMS)]
+    targets = wrist_targets(joints[-1, [a[2] for a in ARMS]], points, normals=normals, arms=arms)
+    short = [np.linalg.norm(targets[k] - arms[k][0]) - 0.98 * lengths[k] for k in range(2)]
+    assert min(short) > 0.03                                                  # out of the straight arms' reach
+    assert reach_bend(joints[-1], targets, lengths) is not None
+
+    out = finish_grasp(motion, parcel.vertices, parcel.faces)
+    after = out.joints()
+    gap = np.abs(trimesh.proximity.signed_distance(parcel, after[-1, [a[2] for a in ARMS]]))
+    np.testing.assert_allclose(gap, GraspConfig().gap_m, atol=0.01)          # both wrists on it
+    assert both_hands_on(after[-1], object_geometry(parcel.vertices, parcel.faces))
+    n = int(round(GraspConfig().fade_s * motion.fps)) + 1
+    np.testing.assert_allclose(out.rotations[:-n], motion.rotations[:-n], atol=1e-9)   # before the fade: as it was
+    np.testing.assert_allclose(out.root_translation, motion.root_translation)
+    changed = np.flatnonzero(np.abs(out.rotations - motion.rotations).max(axis=(0, 2)) > 1e-9)
+    assert set(changed) <= {j for arm in ARMS for j in arm} | set(SPINE)
+    # the body's hands, skinned: over the floor in every frame
+    body = load_body_shape().adapted_to(motion.skeleton)
+    vertices, _ = skin(body.vertices, body.weights, body.rest_joints, out.rotation_matrices(), out.root_translation)
+    hands = np.flatnonzero(body.weights[:, [a[2] for a in ARMS]].sum(-1) >= 0.3)
+    assert vertices.numpy()[:, hands, 2].min() >= 0.0
