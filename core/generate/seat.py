@@ -116,18 +116,47 @@ def _nearest_tops(points: np.ndarray, tops: np.ndarray, tree: scipy.spatial.cKDT
     that top's index, len(tops) where none): see ``seat_offsets_per_frame``."""
     frames, count = points.shape[:2]
     flat = points.reshape(-1, 3)
+    nearest = np.full(len(flat), np.inf)
+    chosen = np.full(len(flat), len(tops), dtype=np.int64)
+    # only the points that can have a top in their height range within reach (exact:
+    # ``_may_have_top``); on a sit, most frames' buttocks are still high over the seat
+    asked = np.flatnonzero(_may_have_top(flat, tops))
+    if len(asked) == 0:
+        return nearest.reshape(frames, count), chosen.reshape(frames, count)
     k = min(NEIGHBOURS, len(tops))
-    # the finishing's largest query (64 neighbours of every buttock vertex in every frame
-    # of the sit): on as many threads as torch was given (the same result)
-    _, idx = tree.query(flat[:, :2], k=k, distance_upper_bound=RADIUS_M, workers=max(1, torch.get_num_threads()))
-    idx = idx.reshape(len(flat), k)
+    # the finishing's largest query (64 neighbours of every such buttock vertex in every
+    # frame of the sit): on as many threads as torch was given (the same result)
+    _, idx = tree.query(flat[asked, :2], k=k, distance_upper_bound=RADIUS_M, workers=max(1, torch.get_num_threads()))
+    idx = idx.reshape(len(asked), k)
     # a neighbour not found has the index len(tops): its height reads inf
-    dz = np.append(tops[:, 2], np.inf)[idx] - flat[:, 2, None]
+    dz = np.append(tops[:, 2], np.inf)[idx] - flat[asked, 2, None]
     dz[(dz > UP_M) | (dz < -DOWN_M)] = np.inf
     pick = np.argmin(np.abs(dz), axis=1)[:, None]
-    nearest = np.take_along_axis(dz, pick, axis=1)[:, 0]
-    chosen = np.where(np.isfinite(nearest), np.take_along_axis(idx, pick, axis=1)[:, 0], len(tops))
+    nearest[asked] = np.take_along_axis(dz, pick, axis=1)[:, 0]
+    chosen[asked] = np.where(np.isfinite(nearest[asked]), np.take_along_axis(idx, pick, axis=1)[:, 0], len(tops))
     return nearest.reshape(frames, count), chosen.reshape(frames, count)
+
+
+def _may_have_top(points: np.ndarray, tops: np.ndarray) -> np.ndarray:
+    """(P, 3) points, (T, 3) tops -> (P,) False where no top within ``RADIUS_M``
+    horizontally lies in the point's height range (``_nearest_tops`` would find none):
+    the tops binned on a grid of ``RADIUS_M`` cells, each point tested against the lowest
+    and highest top of its cell and the eight around it (every top within reach lies in
+    those)."""
+    lo = tops[:, :2].min(0) - RADIUS_M
+    cell = np.floor((tops[:, :2] - lo) / RADIUS_M).astype(np.int64)
+    shape = tuple(cell.max(0) + 2)
+    highest = np.full(shape, -np.inf)
+    lowest = np.full(shape, np.inf)
+    np.maximum.at(highest, (cell[:, 0], cell[:, 1]), tops[:, 2])
+    np.minimum.at(lowest, (cell[:, 0], cell[:, 1]), tops[:, 2])
+    windows = np.lib.stride_tricks.sliding_window_view
+    highest = windows(np.pad(highest, 1, constant_values=-np.inf), (3, 3)).max((-1, -2))
+    lowest = windows(np.pad(lowest, 1, constant_values=np.inf), (3, 3)).min((-1, -2))
+    at = np.floor((points[:, :2] - lo) / RADIUS_M).astype(np.int64)
+    on = np.all((at >= 0) & (at < np.array(shape)), axis=1)
+    i, j = np.clip(at[:, 0], 0, shape[0] - 1), np.clip(at[:, 1], 0, shape[1] - 1)
+    return on & (highest[i, j] >= points[:, 2] - DOWN_M) & (lowest[i, j] <= points[:, 2] + UP_M)
 
 
 def _frame_percentile(nearest: np.ndarray) -> np.ndarray:
