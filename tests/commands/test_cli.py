@@ -47,3 +47,27 @@ def test_convert_error_is_clear(tmp_path):
     assert out.returncode == 1
     assert out.stderr.startswith("error:") and "Traceback" not in out.stderr
     assert not (tmp_path / "o.npz").exists()
+
+
+def test_a_command_that_loads_torch_ends_fast_with_its_output_flushed_and_its_files_whole(tmp_path):
+    """``python -m core`` ends with ``os._exit`` after a command that loaded torch (its
+    teardown is 0.4 s): the message printed to a pipe, the motion file complete, the exit
+    code kept, an error's message too."""
+    import trimesh
+
+    from core.motion.motion import load_motion_npz
+
+    box = trimesh.creation.box(extents=(0.45, 0.45, 0.45))
+    box.apply_translation([0.0, 0.0, 0.225])
+    box.export(tmp_path / "stool.obj")
+    out = run("sample", "--action", "sit", "--mesh", str(tmp_path / "stool.obj"), "--samples", "2",
+              "--out", str(tmp_path / "m.npz"), "--bvh", str(tmp_path / "m.bvh"))
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("wrote ") and out.stdout.endswith("s\n")
+    motion, extra = load_motion_npz(tmp_path / "m.npz")
+    assert motion.num_frames == 150 and extra["scores"].shape == (2,)
+    assert (tmp_path / "m.bvh").read_text().rstrip().splitlines()[-1].strip()      # the BVH's last frame written
+    big = tmp_path / "big.obj"
+    (box.copy().apply_scale(100.0)).export(big)
+    out = run("sample", "--action", "sit", "--mesh", str(big), "--out", str(tmp_path / "n.npz"))
+    assert out.returncode == 1 and out.stderr.startswith("error:") and not (tmp_path / "n.npz").exists()
