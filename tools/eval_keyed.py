@@ -220,7 +220,7 @@ def _seat_height(scene):
     return None if seat is None else float(seat.height)
 
 
-def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None, refused=None):
+def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None, refused=None, steps=None):
     """The scenes keyed and scored (one row each); a scene the add-on refuses is appended
     to ``refused`` instead."""
     from core.errors import InputError
@@ -245,6 +245,8 @@ def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None, refused=None)
         s = bpy.context.scene.nifty
         s.target, s.character, s.object_front = obj, rig, "AUTO"
         s.candidates, s.seed, s.clean_up_feet = 10, i, cleanup
+        if steps is not None:
+            s.steps = steps   # the panel's Steps (default: its own, the shipped weights' steps)
         t0 = time.perf_counter()
         job = job_mod.new_job(bpy.context, action, generator=job_mod.nifty_steps)
         try:
@@ -414,6 +416,8 @@ def main(argv=None) -> int:
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--weights", type=Path, default=None,
                    help="a folder holding sit/ and/or lift/ weights folders (the add-on's Weights preference)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="the panel's Steps (default: the panel's own; the panel passes it over the weights' defaults)")
     args = p.parse_args(argv)
     import torch
 
@@ -437,7 +441,7 @@ def main(argv=None) -> int:
         else:
             scenes = scenes_from_library(action, args.scenes, start, skeleton.offsets, 0)
         refused = []
-        rows = run_scenes(bpy, action, scenes, args.fps, not args.no_cleanup, log, args.kinds, refused)
+        rows = run_scenes(bpy, action, scenes, args.fps, not args.no_cleanup, log, args.kinds, refused, args.steps)
         summary = summarize(rows)
         summary["refused"] = len(refused)
         report["scenes"][action] = {"summary": summary, "per_kind": per_kind(rows), "rows": rows, "refused": refused}

@@ -278,8 +278,9 @@ def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray 
         # a wrist already on the object is held where it was while the back bends
         targets = np.where(np.isnan(targets), joints[-1, [a[2] for a in ARMS]], targets)
         for i, frame in enumerate(f):
+            turn = _axis_rotation(axis, angle * weight[i, 0] / len(SPINE))
             for j in SPINE:     # each spine joint turns by its share, and everything under it with it
-                world_rot[frame, _below(j)] = _axis_rotation(axis, angle * weight[i, 0] / len(SPINE)) @ world_rot[frame, _below(j)]
+                world_rot[frame, _below(j)] = turn @ world_rot[frame, _below(j)]
         root_path = np.asarray(motion.root_translation if root is None else root, np.float64)
         joints = joints.copy()
         joints[f] = forward_kinematics(torch.from_numpy(local_from_world(world_rot[f])),
