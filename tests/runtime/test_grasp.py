@@ -167,7 +167,7 @@ def test_a_wrist_goes_to_the_nearest_point_its_arm_can_reach():
 
 def stooping(lean_deg: float = 40.0, height: float = 0.23, frames: int = 40) -> Motion:
     """Bent forward ``lean_deg`` at the lower back, the arms hanging straight down (wrists
-    0.19 m up), the pelvis ``height`` up, walking forward 1 cm a frame."""
+    18 cm up by default), the pelvis ``height`` up, walking forward 1 cm a frame."""
     world = np.broadcast_to(np.eye(3), (frames, 22, 3, 3)).copy()
     world[:, _below(SPINE[0])] = _axis_rotation(np.array([-1.0, 0.0, 0.0]), np.radians(lean_deg))
     for k, sign in ((0, -1.0), (1, 1.0)):
@@ -177,7 +177,7 @@ def stooping(lean_deg: float = 40.0, height: float = 0.23, frames: int = 40) -> 
 
 
 def test_a_flat_parcel_out_of_the_arms_reach_bends_the_back_and_keeps_the_hands_over_the_floor():
-    """A 12 cm parcel just in front of hands hanging 19 cm up: the grasp on its two sides
+    """A 12 cm parcel just in front of hands hanging 18 cm up: the grasp on its two sides
     lies 4-5 cm beyond the arms' reach (generalisation lifts, keyed: the wrists stayed
     5-7 cm off it). The back bends to bring it within reach, both wrists land on it, and
     the hands, which hung straight down, are turned up so that no vertex of the body's
