@@ -1,3 +1,4 @@
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -60,8 +61,11 @@ def test_a_command_that_loads_torch_ends_fast_with_its_output_flushed_and_its_fi
     box = trimesh.creation.box(extents=(0.45, 0.45, 0.45))
     box.apply_translation([0.0, 0.0, 0.225])
     box.export(tmp_path / "stool.obj")
+    # stdout to a pipe is block-buffered unless PYTHONUNBUFFERED says otherwise: without it,
+    # an exit that skipped the flush would lose the message
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
     out = run("sample", "--action", "sit", "--mesh", str(tmp_path / "stool.obj"), "--samples", "2",
-              "--out", str(tmp_path / "m.npz"), "--bvh", str(tmp_path / "m.bvh"))
+              "--out", str(tmp_path / "m.npz"), "--bvh", str(tmp_path / "m.bvh"), env=env)
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("wrote ") and out.stdout.endswith("s\n")
     motion, extra = load_motion_npz(tmp_path / "m.npz")
@@ -69,5 +73,5 @@ def test_a_command_that_loads_torch_ends_fast_with_its_output_flushed_and_its_fi
     assert (tmp_path / "m.bvh").read_text().rstrip().splitlines()[-1].strip()      # the BVH's last frame written
     big = tmp_path / "big.obj"
     (box.copy().apply_scale(100.0)).export(big)
-    out = run("sample", "--action", "sit", "--mesh", str(big), "--out", str(tmp_path / "n.npz"))
+    out = run("sample", "--action", "sit", "--mesh", str(big), "--out", str(tmp_path / "n.npz"), env=env)
     assert out.returncode == 1 and out.stderr.startswith("error:") and not (tmp_path / "n.npz").exists()
