@@ -39,7 +39,7 @@ from core.body.skinning import skin
 from core.body.template import DEFAULT_SHAPE, load_body_shape
 from core.motion.motion import Motion
 from core.rotations import quat_from_matrix
-from core.skeleton import JOINT_INDEX, PARENTS, Skeleton
+from core.skeleton import JOINT_INDEX, PARENTS, Skeleton, forward_kinematics
 
 # (hip, knee, ankle, toe) of each leg: left, right.
 LEGS = tuple(tuple(JOINT_INDEX[f"{side}_{j}"] for j in ("hip", "knee", "ankle", "foot"))
@@ -138,8 +138,9 @@ def upper_body_low(local_rotations: np.ndarray, root: np.ndarray, skeleton: Skel
     height: no vertex lies farther than that below its nearest joint, the hand's fingers
     below the wrist included). ``joints``: (F, 22, 3) world
     positions if known."""
-    if joints is None:
-        joints, _ = Motion(quat_from_matrix(local_rotations), root, skeleton).forward_kinematics()
+    if joints is None:   # (from the rotation matrices themselves: no round trip through quaternions)
+        joints = forward_kinematics(torch.from_numpy(np.asarray(local_rotations, np.float64)),
+                                    torch.from_numpy(np.asarray(root, np.float64)), skeleton.offsets)[0].numpy()
     feet = {j for leg in LEGS for j in leg[2:]}
     others = [j for j in range(22) if j not in feet]
     low = joints[:, others, 2].min(1)
@@ -156,11 +157,13 @@ def upper_body_low(local_rotations: np.ndarray, root: np.ndarray, skeleton: Skel
 def sole_heights(local_rotations: np.ndarray, root: np.ndarray, soles: SolePoints) -> np.ndarray:
     """(F, 22, 3, 3) local rotations, (F, 3) root -> (F, 2) the lowest sole point's height
     of each foot."""
-    out = []
-    for rest, weights, rest_joints in soles.feet:
-        vertices, _ = skin(rest, weights, rest_joints, local_rotations, root)
-        out.append(vertices[..., 2].amin(-1).numpy())
-    return np.stack(out, axis=-1)
+    # both feet in one skinning (one forward kinematics): their rest joints are the same body's
+    rest = np.concatenate([foot[0] for foot in soles.feet])
+    weights = np.concatenate([foot[1] for foot in soles.feet])
+    vertices, _ = skin(rest, weights, soles.feet[0][2], local_rotations, root)
+    heights = vertices[..., 2].numpy()
+    ends = np.cumsum([len(foot[0]) for foot in soles.feet])[:-1]
+    return np.stack([part.min(-1) for part in np.split(heights, ends, axis=-1)], axis=-1)
 
 def horizontal_speed(points: np.ndarray, fps: float) -> np.ndarray:
     """(F, 3) positions -> (F,) horizontal speed in m/s (central differences)."""

@@ -224,7 +224,13 @@ def _standing_frames(a: int, b: int) -> np.ndarray:
 
 def _near(joints: np.ndarray, leg: tuple, lo: np.ndarray, hi: np.ndarray) -> bool:
     """Whether any of the leg's joints (22, 3) lies inside the box [lo, hi]."""
-    return bool(np.any(np.all((joints[list(leg)] >= lo) & (joints[list(leg)] <= hi), axis=-1)))
+    return bool(_near_frames(joints[None], leg, lo, hi)[0])
+
+
+def _near_frames(joints: np.ndarray, leg: tuple, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(F, 22, 3) joints -> (F,) whether any of the leg's joints lies inside the box [lo, hi]."""
+    at = joints[:, list(leg)]
+    return np.any(np.all((at >= lo) & (at <= hi), axis=-1), axis=-1)
 
 
 def leg_offsets(motion: Motion, vertices: np.ndarray, faces: np.ndarray,
@@ -298,7 +304,7 @@ def hold_offsets(motion: Motion, contacts: np.ndarray, vertices: np.ndarray, fac
         values = []
         for a, b in holds:
             pick = _standing_frames(a, b)
-            pick = pick[[_near(joints_all[f], leg, lo, hi) for f in pick]]
+            pick = pick[_near_frames(joints_all[pick], leg, lo, hi)]
             if len(pick) == 0:
                 values.append(np.zeros(2))
                 continue
@@ -344,7 +350,7 @@ def straight_swings(motion: Motion, generated: Motion, contacts: np.ndarray, off
         runs = spans(contacts[:, k])
         for (a0, b0), (a1, b1) in zip(runs, runs[1:]):
             pick = np.arange(b0, a1, SWING_STRIDE)
-            pick = pick[[_near(joints_all[f], leg, lo, hi) for f in pick]]
+            pick = pick[_near_frames(joints_all[pick], leg, lo, hi)]
             if len(pick) == 0:
                 continue
             if coarse is None:
