@@ -35,7 +35,8 @@ import scipy.spatial
 import torch
 
 from core.generate.feet import local_from_world, smootherstep, two_bone_ik
-from core.generate.hands import wrist_terms
+from core.generate.hands import HANDLE_M
+from core.generate.legs_clear import object_query
 from core.motion.motion import Motion
 from core.objects.point_cloud import face_areas, points_from_barycentric, sample_surface
 from core.rotations import quat_from_matrix
@@ -112,11 +113,13 @@ def _within_reach(targets: np.ndarray, arm: tuple[np.ndarray, float] | None) -> 
 
 
 def _opposite_pair(wrists: np.ndarray, points: np.ndarray, normals: np.ndarray,
-                   config: GraspConfig, arms=None) -> np.ndarray | None:
+                   config: GraspConfig, arms=None, inside=None) -> np.ndarray | None:
     """(2, 3) the targets nearest the two wrists (summed squares) that hold the object
     from opposite sides (module docstring), each from a surface sample within
-    ``regrip_m`` of its wrist (and within its arm's reach, where any is); None where
-    there is no such pair."""
+    ``regrip_m`` of its wrist (and within its arm's reach, where any is), and not inside
+    the object (``inside``: (n, 3) -> (n,) bool, or None: not checked; a table top's
+    underside has its sample normals turned up, away from the box centre, and its targets
+    lay inside the top); None where there is no such pair."""
     centre = 0.5 * (points.min(0) + points.max(0))
     targets = []
     for k, w in enumerate(wrists):
@@ -124,6 +127,10 @@ def _opposite_pair(wrists: np.ndarray, points: np.ndarray, normals: np.ndarray,
         if not near.any():
             return None
         t = _target(w, points[near], config, normals[near])
+        if inside is not None:
+            t = t[~inside(t)]
+            if len(t) == 0:
+                return None
         reachable = _within_reach(t, None if arms is None else arms[k])
         targets.append(t[reachable] if reachable.any() else t)
     off = [t[:, :2] - centre[:2] for t in targets]
@@ -134,23 +141,44 @@ def _opposite_pair(wrists: np.ndarray, points: np.ndarray, normals: np.ndarray,
     return np.stack([targets[0][i], targets[1][j]]) if np.isfinite(cost[i, j]) else None
 
 
+def _held_firmly(near: np.ndarray, points: np.ndarray, config: GraspConfig) -> bool:
+    """(2, 3) the wrists' nearest surface points: whether they hold the object from
+    opposite sides by at least ``opposite_m2`` (the margin a regrip is moved to), or
+    together on a handle. Barely opposite points are regripped: on a library stool the
+    nearest points' product was -0.001 m^2, and the wrists, 3 cm off them, ended on one
+    side (+0.0003)."""
+    lo, hi = points.min(0), points.max(0)
+    off = near[:, :2] - 0.5 * (lo[:2] + hi[:2])
+    handle = np.linalg.norm(near[0] - near[1]) <= HANDLE_M and near[:, 2].min() >= hi[2] - HANDLE_M
+    return bool(float(off[0] @ off[1]) <= -config.opposite_m2 or handle)
+
+
 def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = GraspConfig(),
-                  normals: np.ndarray | None = None, arms=None) -> np.ndarray:
+                  normals: np.ndarray | None = None, arms=None, inside=None) -> np.ndarray:
     """(2, 3) last-frame wrists, (P, 3) surface samples (and their outward normals, for
     moving the hands to opposite sides) -> (2, 3) where each wrist should end (NaN: it
     stays). ``arms``: per arm (left, right) its shoulder (3,) and length (m), or None: a
     wrist goes to the nearest point its arm can reach (measured on a library chair lift,
     keyed: the right wrist went for the backrest's side, 5.7 cm past what the arm reaches
     from where the body stands, and stopped there), the nearest point where it can reach
-    none within ``reach_m``."""
+    none within ``reach_m``. ``inside``: the object's inside test for moved grips
+    (``_opposite_pair``)."""
     tree = scipy.spatial.cKDTree(points)
     dist, idx = tree.query(wrists)
-    if normals is not None and (dist <= config.reach_m).all() and not wrist_terms(points[idx][None], points)[1][0]:
-        pair = _opposite_pair(wrists, points, normals, config, arms)
+    if normals is not None and (dist <= config.reach_m).all() and not _held_firmly(points[idx], points, config):
+        pair = _opposite_pair(wrists, points, normals, config, arms, inside)
         if pair is not None:
             return pair
     out = np.full((2, 3), np.nan)
+    sunk = inside(wrists) if inside is not None else np.zeros(2, dtype=bool)
     for k in range(2):
+        if sunk[k]:
+            # a wrist inside the object (37 of 100 library lifts, keyed, had one 0.1-2.9 cm
+            # in: within ``gap_m`` of a surface sample, it was left there) goes out through
+            # its nearest surface point, ``gap_m`` past it
+            out_dir = points[idx[k]] - wrists[k]
+            out[k] = points[idx[k]] + config.gap_m * out_dir / max(float(np.linalg.norm(out_dir)), 1e-12)
+            continue
         if not config.gap_m < dist[k] <= config.reach_m:
             continue
         out[k] = _target(wrists[k], points[idx[k]][None], config)[0]
@@ -264,7 +292,8 @@ def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray 
     bones = np.asarray(motion.skeleton.offsets if offsets is None else offsets, np.float64)
     arms = [(joints[-1, shoulder], float(np.linalg.norm(bones[elbow]) + np.linalg.norm(bones[wrist])))
             for shoulder, elbow, wrist in ARMS]
-    targets = wrist_targets(joints[-1, [a[2] for a in ARMS]], points, config, normals, arms)
+    targets = wrist_targets(joints[-1, [a[2] for a in ARMS]], points, config, normals, arms,
+                            inside=lambda t: object_query(vertices, faces).contains(t))
     if np.isnan(targets).all():
         return motion
     frames = motion.num_frames

@@ -210,3 +210,66 @@ def test_a_flat_parcel_out_of_the_arms_reach_bends_the_back_and_keeps_the_hands_
     vertices, _ = skin(body.vertices, body.weights, body.rest_joints, out.rotation_matrices(), out.root_translation)
     hands = np.flatnonzero(body.weights[:, [a[2] for a in ARMS]].sum(-1) >= 0.3)
     assert vertices.numpy()[:, hands, 2].min() >= 0.0
+
+
+def test_hands_barely_on_opposite_sides_are_moved_to_a_firm_grip():
+    """A library stool, keyed: the wrists' nearest seat points lay on opposite sides of its
+    axis by a hair (offsets' product -0.001 m^2), so no regrip was tried, and the wrists,
+    3 cm off those points, ended on one side. The regrip is tried unless the nearest
+    points are opposite by the margin it moves the hands to."""
+    stool = trimesh.creation.box(extents=(0.35, 0.35, 0.32))
+    stool.apply_translation([0.0, 0.0, 0.16])
+    points, normals = _surface(stool)
+    wrists = np.array([[0.18, -0.155, 0.347], [0.112, 0.128, 0.295]])
+    near = points[np.argmin(np.linalg.norm(points[None] - wrists[:, None], axis=-1), axis=1)]
+    assert -GraspConfig().opposite_m2 < float(near[0, :2] @ near[1, :2]) < 0.0   # barely opposite
+    got = wrist_targets(wrists, points, normals=normals)
+    assert float(got[0, :2] @ got[1, :2]) <= -GraspConfig().opposite_m2          # firmly, after
+    assert (np.linalg.norm(got - wrists, axis=-1) <= GraspConfig().regrip_m + GraspConfig().gap_m).all()
+
+
+def test_a_moved_grip_is_never_inside_the_object():
+    """A library table, keyed: both wrists 3 cm under its top, on one side. The samples on
+    the top's underside have their normals turned up (away from the box centre), so the
+    grips moved to opposite sides lay inside the 4 cm top; with the object's inside test
+    they are on its surface."""
+    from core.geometry.mesh_distance import MeshQuery
+
+    top = trimesh.creation.box(extents=(0.88, 0.77, 0.04))
+    top.apply_translation([0.0, 0.0, 0.735])
+    legs = []
+    for x in (-0.4, 0.4):
+        for y in (-0.35, 0.35):
+            leg = trimesh.creation.box(extents=(0.05, 0.05, 0.715))
+            leg.apply_translation([x, y, 0.3575])
+            legs.append(leg)
+    top = trimesh.util.concatenate([top, *legs])      # the box centre 0.38 m up, under the top
+    points, normals = _surface(top)
+    wrists = np.array([[0.031, 0.076, 0.685], [-0.268, 0.124, 0.683]])
+    query = MeshQuery(np.asarray(top.vertices), np.asarray(top.faces))
+    loose = wrist_targets(wrists, points, normals=normals)
+    assert query.contains(loose).any()                                   # what it did
+    got = wrist_targets(wrists, points, normals=normals, inside=query.contains)
+    assert not query.contains(got).any()
+    assert float(got[0, :2] @ got[1, :2]) <= -GraspConfig().opposite_m2
+    np.testing.assert_allclose(np.abs(query.signed_distance(got)), GraspConfig().gap_m, atol=0.01)
+
+
+def test_a_wrist_inside_the_object_is_moved_out_through_its_nearest_face():
+    """Keyed, 37 of 100 library lifts ended with a wrist 0.1-2.9 cm inside the object: a
+    wrist within ``gap_m`` of a surface sample was left where it was. With the object's
+    inside test it goes out through the nearest face, ``gap_m`` past it."""
+    from core.geometry.mesh_distance import MeshQuery
+
+    box = trimesh.creation.box(extents=(0.4, 0.4, 0.4))
+    box.apply_translation([0.0, 0.0, 0.2])
+    points, normals = _surface(box)
+    query = MeshQuery(np.asarray(box.vertices), np.asarray(box.faces))
+    wrists = np.array([[-0.18, 0.0, 0.25], [0.22, 0.0, 0.25]])    # the left 2 cm inside, the right 2 cm out
+    assert list(query.contains(wrists)) == [True, False]
+    assert np.isnan(wrist_targets(wrists, points, normals=normals)[0]).all()   # left where it was
+    got = wrist_targets(wrists, points, normals=normals, inside=query.contains)
+    assert not query.contains(got[:1]).any()
+    assert abs(float(query.signed_distance(got[:1])[0]) - GraspConfig().gap_m) < 0.01
+    assert got[0, 0] < -0.2                                         # out through the left face
+    assert np.isnan(got[1]).all()                                   # the right stays: on the box already
