@@ -35,11 +35,11 @@ import scipy.spatial
 import torch
 
 from core.generate.feet import local_from_world, smootherstep, two_bone_ik
-from core.generate.hands import HANDLE_M
+from core.generate.hands import wrist_terms
 from core.generate.legs_clear import object_query
 from core.motion.motion import Motion
 from core.objects.point_cloud import face_areas, points_from_barycentric, sample_surface
-from core.rotations import quat_from_matrix
+from core.rotations import matrix_from_axis_angle, quat_from_matrix
 from core.skeleton import JOINT_INDEX, PARENTS, forward_kinematics
 
 ARMS = tuple(tuple(JOINT_INDEX[f"{side}_{j}"] for j in ("shoulder", "elbow", "wrist")) for side in ("left", "right"))
@@ -141,18 +141,6 @@ def _opposite_pair(wrists: np.ndarray, points: np.ndarray, normals: np.ndarray,
     return np.stack([targets[0][i], targets[1][j]]) if np.isfinite(cost[i, j]) else None
 
 
-def _held_firmly(near: np.ndarray, points: np.ndarray, config: GraspConfig) -> bool:
-    """(2, 3) the wrists' nearest surface points: whether they hold the object from
-    opposite sides by at least ``opposite_m2`` (the margin a regrip is moved to), or
-    together on a handle. Barely opposite points are regripped: on a library stool the
-    nearest points' product was -0.001 m^2, and the wrists, 3 cm off them, ended on one
-    side (+0.0003)."""
-    lo, hi = points.min(0), points.max(0)
-    off = near[:, :2] - 0.5 * (lo[:2] + hi[:2])
-    handle = np.linalg.norm(near[0] - near[1]) <= HANDLE_M and near[:, 2].min() >= hi[2] - HANDLE_M
-    return bool(float(off[0] @ off[1]) <= -config.opposite_m2 or handle)
-
-
 def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = GraspConfig(),
                   normals: np.ndarray | None = None, arms=None, inside=None) -> np.ndarray:
     """(2, 3) last-frame wrists, (P, 3) surface samples (and their outward normals, for
@@ -165,7 +153,10 @@ def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = 
     (``_opposite_pair``)."""
     tree = scipy.spatial.cKDTree(points)
     dist, idx = tree.query(wrists)
-    if normals is not None and (dist <= config.reach_m).all() and not _held_firmly(points[idx], points, config):
+    # barely opposite hands are regripped too: on a library stool the nearest points'
+    # offsets multiplied to -0.001 m^2, and the wrists, 3 cm off them, ended on one side
+    held = wrist_terms(points[idx][None], points, opposite_m2=config.opposite_m2)[1][0]
+    if normals is not None and (dist <= config.reach_m).all() and not held:
         pair = _opposite_pair(wrists, points, normals, config, arms, inside)
         if pair is not None:
             return pair
@@ -211,7 +202,7 @@ def _hand_over_floor(wrist_rot: np.ndarray, forearm: np.ndarray, wrist_z: np.nda
         if np.linalg.norm(axis) < 1e-6:    # the hand straight down: turned about its palm's across axis
             axis = wrist_rot[i] @ np.cross(u, [0.0, 0.0, 1.0])
         axis /= np.linalg.norm(axis)
-        turns = [_axis_rotation(axis, angle) for angle in PITCH_STEPS]
+        turns = matrix_from_axis_angle(axis[None] * PITCH_STEPS[:, None])                  # (S, 3, 3)
         heights = [wrist_z[i] + (corners[i] @ t.T)[:, 2].min() for t in turns]
         clear = [k for k, h in enumerate(heights) if h >= clear_m]
         out[i] = turns[clear[0] if clear else int(np.argmax(heights))]
@@ -227,14 +218,16 @@ def _below(joint: int) -> list[int]:
     return out
 
 
+SPINE_BELOW = tuple(_below(j) for j in SPINE)   # each spine joint and the joints under it
+
+
 def _bent_joints(joints: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
     """(22, 3) joints -> (22, 3) with the back bent by ``angle`` (rad) about ``axis``
     (``SPINE`` evenly)."""
     out = joints.copy()
-    turn = _axis_rotation(axis, angle / len(SPINE))
-    for j in SPINE:
-        below = _below(j)[1:]
-        out[below] = out[j] + (out[below] - out[j]) @ turn.T
+    turn = matrix_from_axis_angle(axis * (angle / len(SPINE)))
+    for j, below in zip(SPINE, SPINE_BELOW):
+        out[below[1:]] = out[j] + (out[below[1:]] - out[j]) @ turn.T
     return out
 
 
@@ -262,13 +255,6 @@ def reach_bend(joints: np.ndarray, targets: np.ndarray, lengths: np.ndarray) -> 
     return (axis, float(BEND_STEPS[best])) if shortfalls[best] < short(joints) else None
 
 
-def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    """(3, 3) the rotation by ``angle`` (rad) about the unit ``axis``: turns a direction
-    along x towards (axis x x)."""
-    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * k @ k
-
-
 def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray | None,
                  config: GraspConfig = GraspConfig(), offsets: np.ndarray | None = None,
                  root: np.ndarray | None = None) -> Motion:
@@ -293,7 +279,7 @@ def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray 
     arms = [(joints[-1, shoulder], float(np.linalg.norm(bones[elbow]) + np.linalg.norm(bones[wrist])))
             for shoulder, elbow, wrist in ARMS]
     targets = wrist_targets(joints[-1, [a[2] for a in ARMS]], points, config, normals, arms,
-                            inside=lambda t: object_query(vertices, faces).contains(t))
+                            inside=object_query(vertices, faces).contains)
     if np.isnan(targets).all():
         return motion
     frames = motion.num_frames
@@ -306,10 +292,9 @@ def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray 
         axis, angle = bend
         # a wrist already on the object is held where it was while the back bends
         targets = np.where(np.isnan(targets), joints[-1, [a[2] for a in ARMS]], targets)
-        for i, frame in enumerate(f):
-            turn = _axis_rotation(axis, angle * weight[i, 0] / len(SPINE))
-            for j in SPINE:     # each spine joint turns by its share, and everything under it with it
-                world_rot[frame, _below(j)] = turn @ world_rot[frame, _below(j)]
+        turns = matrix_from_axis_angle(axis[None] * (angle * weight / len(SPINE)))       # (n, 3, 3)
+        for below in SPINE_BELOW:   # each spine joint turns by its share, and everything under it with it
+            world_rot[f[:, None], below] = turns[:, None] @ world_rot[f[:, None], below]
         root_path = np.asarray(motion.root_translation if root is None else root, np.float64)
         joints = joints.copy()
         joints[f] = forward_kinematics(torch.from_numpy(local_from_world(world_rot[f])),

@@ -41,14 +41,15 @@ def last_wrists(motions: Sequence[Motion]) -> np.ndarray:
     return out
 
 
-def wrist_terms(wrists: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def wrist_terms(wrists: np.ndarray, points: np.ndarray, opposite_m2: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """(N, 2, 3) wrists, (P, 3) object surface samples -> ((N, 2) gaps in m, (N,) True
-    where the wrists hold it from opposite sides or together on a handle)."""
+    where the wrists hold it from opposite sides (their horizontal offsets from the box
+    centre multiplying to less than ``-opposite_m2``, m^2) or together on a handle)."""
     gaps = scipy.spatial.cKDTree(points).query(wrists.reshape(-1, 3))[0].reshape(-1, 2)
     lo, hi = points.min(0), points.max(0)
     centre = 0.5 * (lo + hi)
     offset = wrists[:, :, :2] - centre[:2]
-    opposite = (offset[:, 0] * offset[:, 1]).sum(-1) < 0.0
+    opposite = (offset[:, 0] * offset[:, 1]).sum(-1) < -opposite_m2
     handle = (np.linalg.norm(wrists[:, 0] - wrists[:, 1], axis=-1) <= HANDLE_M) & (
         wrists[:, :, 2].min(-1) >= hi[2] - HANDLE_M)
     return gaps, opposite | handle

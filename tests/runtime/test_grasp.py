@@ -10,9 +10,9 @@ from core.body.template import load_body_shape
 from core.factory.metrics.hands import both_hands_on
 from core.factory.metrics.object_geometry import object_geometry
 from core.generate.feet import local_from_world
-from core.generate.grasp import ARMS, SPINE, GraspConfig, _axis_rotation, _below, finish_grasp, reach_bend, wrist_targets
+from core.generate.grasp import ARMS, SPINE, GraspConfig, _below, finish_grasp, reach_bend, wrist_targets
 from core.motion.motion import Motion
-from core.rotations import quat_from_matrix
+from core.rotations import matrix_from_axis_angle, quat_from_matrix
 from core.skeleton import Skeleton
 
 
@@ -169,9 +169,9 @@ def stooping(lean_deg: float = 40.0, height: float = 0.23, frames: int = 40) -> 
     """Bent forward ``lean_deg`` at the lower back, the arms hanging straight down (wrists
     18 cm up by default), the pelvis ``height`` up, walking forward 1 cm a frame."""
     world = np.broadcast_to(np.eye(3), (frames, 22, 3, 3)).copy()
-    world[:, _below(SPINE[0])] = _axis_rotation(np.array([-1.0, 0.0, 0.0]), np.radians(lean_deg))
+    world[:, _below(SPINE[0])] = matrix_from_axis_angle(np.array([-np.radians(lean_deg), 0.0, 0.0]))
     for k, sign in ((0, -1.0), (1, 1.0)):
-        world[:, _below(ARMS[k][0])] = _axis_rotation(np.array([0.0, 1.0, 0.0]), sign * np.pi / 2)
+        world[:, _below(ARMS[k][0])] = matrix_from_axis_angle(np.array([0.0, sign * np.pi / 2, 0.0]))
     root = np.stack([np.zeros(frames), 0.01 * np.arange(frames), np.full(frames, height)], axis=1)
     return Motion(quat_from_matrix(local_from_world(world)), root, Skeleton.template())
 
