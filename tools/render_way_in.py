@@ -6,7 +6,8 @@ solid seat.
     python tools/render_way_in.py [--action sit] [--scene lib:16] [--frames 93 99 105] [--out docs/way_in.png]
 
 ``lib:N``: the N-th of the 100 library scenes of the action; ``gen:N``: the N-th of its
-20 generalisation ones (``--action lift``: a lift's last frames, the hands at the object). One row: the frames from the side, then from above (one scene per
+20 generalisation ones (``--action lift``: a lift's last frames, the hands at the object).
+One row: the frames from the side, then from above (one scene per
 run: a second character keyed in the same Blender session did not render). Run it per
 scene and on two versions of the code, and stack the rows (``tools/render_seat_side.py
 --stack``).
