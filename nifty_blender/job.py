@@ -80,7 +80,7 @@ def gather_inputs(context, settings, action: str, *, target=None, armature=None,
     check_target(target, action, armature, context.evaluated_depsgraph_get())
     char = character(armature, bone_map_choice(armature, context.scene))
     vertices, faces = mesh_world_arrays(target, context.evaluated_depsgraph_get())
-    core("generate").check_mesh(vertices, faces)
+    core("generate").check_mesh(vertices, faces, action)
     core("retime").check_duration(settings.duration)
     core("limits").check_settings(int(settings.candidates), int(settings.seed), int(settings.steps),
                                   float(settings.guidance), float(settings.cfg))

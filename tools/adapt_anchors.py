@@ -4,7 +4,10 @@ the picture sheet.
 
     python tools/adapt_anchors.py --out anchors_sit.json [--action sit|lift] [--count 96] [--seed 0]
                                   [--sheet docs/adapted_anchors.png] [--report OUT.json]
-                                  [--mocap-dir DIR] [--no-cmu]
+                                  [--mocap-dir DIR] [--no-cmu] [--raised]
+
+``--raised`` (lift): boxes standing on a table (``RAISED_LIFT_TARGETS``) instead of the
+floor kinds.
 
 Prints the adapted anchors per kind and every refusal reason (how many).
 """
@@ -32,16 +35,22 @@ def main(argv=None) -> int:
     p.add_argument("--report", type=Path, default=None)
     p.add_argument("--mocap-dir", type=Path, default=None)
     p.add_argument("--no-cmu", action="store_true", help="write the adapted anchors only")
+    p.add_argument("--raised", action="store_true", help="lift: boxes on a table instead of the floor kinds")
     args = p.parse_args(argv)
 
     from core.commands.data import load_anchors
     from core.factory.anchors.adapt import adapt_sit_anchors
-    from core.factory.anchors.adapt_lift import adapt_lift_anchors
+    from core.factory.anchors.adapt_lift import RAISED_LIFT_TARGETS, adapt_lift_anchors
     from core.factory.anchors.anchor import save_anchor_file
 
     cmu = load_anchors(args.action, None, args.mocap_dir)
-    adapt = adapt_sit_anchors if args.action == "sit" else adapt_lift_anchors
-    done, refused = adapt(cmu, args.count, args.seed)
+    if args.raised and args.action != "lift":
+        p.error("--raised is for --action lift")
+    if args.raised:
+        done, refused = adapt_lift_anchors(cmu, args.count, args.seed, targets=RAISED_LIFT_TARGETS)
+    else:
+        adapt = adapt_sit_anchors if args.action == "sit" else adapt_lift_anchors
+        done, refused = adapt(cmu, args.count, args.seed)
     anchors = ([] if args.no_cmu else list(cmu)) + [a.anchor for a in done]
     save_anchor_file(args.out, anchors)
     kinds = collections.Counter((a.anchor.object.kind, a.feet) for a in done)

@@ -24,6 +24,9 @@ from core.skeleton import Skeleton
 GIVEN_FRONT = "given"  # the front name of a request's explicit object_frame
 #: An object's lowest point may lie this far above or below the floor (z = 0), metres.
 FLOOR_TOLERANCE_M = 0.02
+#: An object to lift may instead stand on a table, counter or shelf whose top is this
+#: high (metres): the raised lift anchors' tables are 0.40-0.95 m (issue 16).
+RAISED_M = (0.35, 1.0)
 
 
 @dataclass(frozen=True)
@@ -57,13 +60,20 @@ def front_name(direction: np.ndarray) -> str:
     return f"yaw {math.degrees(math.atan2(-direction[0], direction[1])):.0f} deg"
 
 
-def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> None:
+def is_raised(vertices: np.ndarray) -> bool:
+    """Whether an object stands off the floor (on a table or shelf): its lowest point
+    more than :data:`FLOOR_TOLERANCE_M` over z = 0."""
+    return float(np.asarray(vertices)[:, 2].min()) > FLOOR_TOLERANCE_M
+
+
+def check_mesh(vertices: np.ndarray, faces: np.ndarray, action: str | None = None) -> None:
     """MeshError, saying what to do, for a mesh the models cannot take: no triangles, NaN,
     bad indices, over the caps (``core.geometry.mesh_file``), far too big or small (a unit
     mistake), or not standing on the floor (its lowest point more than
     :data:`FLOOR_TOLERANCE_M` above or below z = 0: the models learned objects on the floor;
     a chair modelled 50 cm up by mistake is refused with the height found, not moved, so
-    that what is keyed matches the scene)."""
+    that what is keyed matches the scene). With ``action="lift"`` an object may instead
+    stand on a surface :data:`RAISED_M` high (a box on a table)."""
     if vertices.ndim != 2 or vertices.shape[1] != 3 or len(vertices) < 3 or faces.ndim != 2 or faces.shape[1] != 3 or not len(faces):
         raise MeshError("the object needs at least one triangle: vertices (V, 3) and faces (T, 3)")
     check_mesh_size(len(vertices), len(faces))
@@ -83,14 +93,25 @@ def check_mesh(vertices: np.ndarray, faces: np.ndarray) -> None:
             f"({MIN_OBJECT_M}-{MAX_OBJECT_M} m). Is its scale wrong (e.g. in kilometres, or scaled down)?"
         )
     bottom = float(vertices[:, 2].min())
+    if action == "lift" and RAISED_M[0] <= bottom <= RAISED_M[1]:
+        return
     if abs(bottom) > FLOOR_TOLERANCE_M:
         where = "above" if bottom > 0 else "below"
+        raised = (f" or onto a table or shelf {RAISED_M[0] * 100:.0f}-{RAISED_M[1] * 100:.0f} cm up (its lowest point "
+                  f"there) to lift it from one" if action == "lift" else
+                  " (an object on a table or shelf can be lifted, not sat on)")
         raise MeshError(
             f"the object's lowest point is {abs(bottom) * 100:.0f} cm {where} the floor (z = {bottom:.3f} m): NIFTY "
             f"animates objects that stand on the floor (z = 0, within {FLOOR_TOLERANCE_M * 100:.0f} cm). Move it "
             f"{'down' if bottom > 0 else 'up'} by {abs(bottom):.3f} m so it stands on the floor"
-            + (" (an object on a table or shelf is not supported yet)" if bottom > 0 else "")
+            + (raised if bottom > 0 else "")
         )
+
+
+def _on_floor(frame: np.ndarray) -> np.ndarray:
+    m = np.array(frame, dtype=np.float64)
+    m[2, 3] = 0.0
+    return m
 
 
 def _check_object_frame(frame: np.ndarray) -> np.ndarray:
@@ -121,7 +142,7 @@ def prepare_scene(request: GenerationRequest, models: InteractionModels) -> Prep
     check_request(request)
     vertices = np.asarray(request.vertices, dtype=np.float64)
     faces = np.asarray(request.faces, dtype=np.int64)
-    check_mesh(vertices, faces)
+    check_mesh(vertices, faces, request.action)
     if request.front != "auto" and request.front not in FRONTS:
         raise InputError(f"front must be 'auto' or one of {sorted(FRONTS)}, got {request.front!r}")
     if request.num_samples < 1:
@@ -163,6 +184,11 @@ def prepare_scene(request: GenerationRequest, models: InteractionModels) -> Prep
         frames = {front_name(estimate.direction): object_frame_from_front(vertices, estimate)}
     else:
         frames = {request.front: object_frame_matrix(vertices, request.front)}
+    if is_raised(vertices):
+        # an object on a table: its frame's origin is the floor under its bottom centre,
+        # as the raised lift anchors' objects are (``core.factory.anchors.objects``), so
+        # the models see how high it stands in its points
+        frames = {name: _on_floor(m) for name, m in frames.items()}
     names = list(frames)
     # one surface sample (the costly part on a dense mesh: every triangle's area), seen
     # from the object's frame

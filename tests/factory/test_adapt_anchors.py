@@ -209,3 +209,51 @@ def test_a_stool_to_lift_is_held_by_the_edges_of_its_seat(lift_source):
     assert wrists[0, 0] * wrists[1, 0] < 0
     assert np.all(np.abs(wrists[:, 2] - (seat_lo[2] + seat_hi[2]) / 2) <= 0.03)     # at the seat's height
     assert np.all(np.abs(a.object.box_signed_distance(wrists)) <= CONTACT_M)
+
+
+def test_a_box_on_a_table_is_held_standing_clear_of_the_table(lift_source):
+    from core.factory.anchors.adapt_lift import ARMS, CONTACT_M, adapt_lift_anchor
+
+    res = None
+    for seed in range(8):       # the first draw of a table 0.8 m or taller that holds
+        res = adapt_lift_anchor(lift_source, "raised_box", 0.3, 0.4, np.random.default_rng(seed))
+        if isinstance(res, Adapted) and res.anchor.object.params["elevation"] >= 0.8:
+            break
+    assert isinstance(res, Adapted) and res.anchor.object.params["elevation"] >= 0.8, res
+    a, spec = res.anchor, res.anchor.object
+    e = spec.params["elevation"]
+    assert spec.kind == "raised_box" and 0.4 <= e <= 0.95 and res.feet == "on a table"
+    (lo, hi), = spec.boxes()                                 # the box alone, on the table's top
+    assert lo[2] == pytest.approx(e) and hi[2] == pytest.approx(e + 0.3)
+    top = spec.support_boxes()[0]
+    assert top[1][2] == pytest.approx(e) and top[1][1] >= hi[1]   # the top under it, its front edge ahead
+    wrists = a.joints()[[ARMS[0][2], ARMS[1][2]]]
+    assert wrists[0, 0] * wrists[1, 0] < 0 and np.all(wrists[:, 2] > e)
+    assert np.all(np.abs(spec.box_signed_distance(wrists)) <= CONTACT_M)
+    hands = _hand_vertices(a)
+    verts = posed_surface(a.rotations, a.root, a.offsets)
+    assert spec.rollout_spec().box_signed_distance(verts[~hands]).min() >= -0.02   # out of the box and the table
+    assert np.all(np.abs(_soles(a.rotations, a.root, a.offsets)) <= 0.01)
+    # stood up: the pelvis higher, the head over it more than in the squatting source
+    src, j = lift_source.joints(), a.joints()
+    assert j[0, 2] > src[0, 2] + 0.05
+    head = JOINT_INDEX["head"]
+    lean = lambda p: np.linalg.norm((p[head] - p[0])[:2]) / (p[head, 2] - p[0, 2])  # noqa: E731
+    assert lean(j) < lean(src)
+
+
+def _hand_vertices(anchor):
+    from core.factory.anchors.adapt_lift import _hand_mask
+
+    return _hand_mask(anchor.offsets)
+
+
+def test_a_raised_box_mesh_is_the_box_alone_and_its_rollout_spec_keeps_the_table():
+    spec = ObjectSpec("raised_box", dict(width=0.4, depth=0.3, height=0.25, elevation=0.75, support_width=1.2,
+                                         support_depth=0.7, support_front=0.05))
+    v, _ = spec.mesh()
+    assert v[:, 2].min() == pytest.approx(0.75) and v[:, 2].max() == pytest.approx(1.0) and len(v) == 8
+    under_top = np.array([[0.0, 0.15 + 0.05 - 0.01, 0.74]])           # just under the top, by its front edge
+    assert spec.box_signed_distance(under_top)[0] > 0.005
+    assert spec.rollout_spec().box_signed_distance(under_top)[0] < 0
+    assert spec.rollout_spec().mesh()[0][:, 2].min() == pytest.approx(0.0)   # the table's legs to the floor

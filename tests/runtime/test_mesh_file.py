@@ -127,3 +127,50 @@ def test_an_obj_the_small_reader_does_not_take_goes_to_trimesh(tmp_path):
     (tmp_path / "bad_index.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n")
     with pytest.raises(MeshError, match="index vertices that do not exist"):
         load_mesh_file(tmp_path / "bad_index.obj")
+
+
+@pytest.fixture
+def box():
+    b = make_object("box", 0)
+    return np.asarray(b.vertices, dtype=np.float64), np.asarray(b.faces, dtype=np.int64)
+
+
+@pytest.mark.parametrize("dz", [0.35, 0.75, 1.0])
+def test_a_box_on_a_table_may_be_lifted(box, dz):
+    v, f = box
+    check_mesh(v + [0.0, 0.0, dz], f, "lift")
+
+
+@pytest.mark.parametrize("dz, message", [(0.1, "10 cm above the floor.*onto a table or shelf 35-100 cm up"),
+                                         (1.2, "120 cm above the floor.*onto a table or shelf 35-100 cm up")])
+def test_a_box_neither_on_the_floor_nor_on_a_table_is_refused(box, dz, message):
+    v, f = box
+    with pytest.raises(MeshError, match=message):
+        check_mesh(v + [0.0, 0.0, dz], f, "lift")
+
+
+def test_a_chair_on_a_table_is_refused_for_a_sit(chair):
+    v, f = chair
+    with pytest.raises(MeshError, match="75 cm above the floor.*can be lifted, not sat on"):
+        check_mesh(v + [0.0, 0.0, 0.75], f, "sit")
+
+
+def test_a_raised_objects_frame_stands_on_the_floor_under_it(box):
+    """The models see how high a box on a table stands in its points: the frame's origin
+    is the floor under its bottom centre (as the raised lift anchors' objects are)."""
+    from core.generate import GenerationRequest, load_models
+    from core.generate.scene import prepare_scene
+
+    v, f = box
+    models = load_models("lift")
+    for front in ("+y", "auto"):
+        raised = prepare_scene(GenerationRequest(action="lift", vertices=v + [0.5, 2.0, 0.8], faces=f, num_samples=2,
+                                                 seed=0, front=front, start_xy=(0.5, 0.0)), models)
+        floor = prepare_scene(GenerationRequest(action="lift", vertices=v + [0.5, 2.0, 0.0], faces=f, num_samples=2,
+                                                seed=0, front=front, start_xy=(0.5, 0.0)), models)
+        for m in raised.world_from_objects:
+            assert m[2, 3] == 0.0
+        pts_r, pts_f = raised.conditions.object_points, floor.conditions.object_points
+        np.testing.assert_allclose(pts_r[..., 2] - 0.8, pts_f[..., 2], atol=1e-5)    # the same points, 0.8 m up
+        np.testing.assert_allclose(pts_r[..., :2], pts_f[..., :2], atol=1e-5)
+        np.testing.assert_allclose(raised.conditions.object_pose, floor.conditions.object_pose, atol=1e-5)

@@ -44,6 +44,11 @@ CONTACT_M = 0.05             # each holding wrist within this of the object's su
 #: kind -> (height range m, width range m, share)
 LIFT_TARGETS = {"box": ((0.1, 0.8), (0.2, 1.0), 0.5), "suitcase": ((0.4, 0.8), (0.3, 0.6), 0.2),
                 "stool": ((0.3, 0.8), (0.3, 0.45), 0.15), "chair": ((0.4, 0.5), (0.38, 0.5), 0.15)}
+#: boxes standing on a table (``tools/adapt_anchors.py --raised``); their bottoms at ELEVATION_M
+RAISED_LIFT_TARGETS = {"raised_box": ((0.1, 0.45), (0.2, 0.6), 1.0)}
+ELEVATION_M = (0.4, 0.95)    # coffee table .. kitchen counter
+UPRIGHT_MAX = 0.85           # of the source's forward bend, a raised grasp takes out at most this share
+SPINE = tuple(_J[n] for n in ("spine1", "spine2", "spine3"))
 
 
 def solve_arms(rot: np.ndarray, root: np.ndarray, offsets, wrist_targets) -> np.ndarray:
@@ -88,16 +93,39 @@ def draw_lift_object(kind: str, height: float, width: float, rng: np.random.Gene
         if kind == "chair":
             p.update(back_height=u(0.3, 0.5), back_thickness=0.03)
         return ObjectSpec(kind, p)
+    if kind == "raised_box":
+        depth = u(0.2, min(0.5, max(0.25, width)))
+        return ObjectSpec("raised_box", dict(width=width, depth=depth, height=height, elevation=u(*ELEVATION_M),
+                                             support_width=width + u(0.3, 1.0), support_depth=depth + u(0.1, 0.6),
+                                             support_front=u(0.0, 0.12), support_thickness=0.03))
     return ObjectSpec("box", dict(width=width, depth=u(0.2, min(0.6, max(0.25, width))), height=height))
 
 
-def _reach(rot0, root0, pelvis, offsets, kind, hand, targets, grasp_z, src_z, floor_ankles):
+def upright(rot: np.ndarray, root: np.ndarray, offsets, share: float) -> np.ndarray:
+    """(22, 3, 3) local rotations with ``share`` of the pelvis's tilt (its rotation once
+    its heading is taken out) and of the spine joints' bends taken out: a stooping pose
+    made a standing one, for a grasp high enough not to stoop to."""
+    from core.rotations import axis_angle_from_matrix, matrix_about_z, matrix_from_axis_angle
+
+    pos, _ = _fk(rot, root, offsets)
+    across = pos[_J["left_hip"]] - pos[_J["right_hip"]]
+    heading = np.asarray(matrix_about_z(np.array(np.arctan2(-across[1], -across[0]))))   # facing yaw, 0 = +Y
+    out = rot.copy()
+    tilt = heading.T @ rot[0]
+    keep = 1.0 - share
+    out[0] = heading @ np.asarray(matrix_from_axis_angle(np.asarray(axis_angle_from_matrix(tilt)) * keep))
+    for j in SPINE:
+        out[j] = np.asarray(matrix_from_axis_angle(np.asarray(axis_angle_from_matrix(rot[j])) * keep))
+    return out
+
+
+def _reach(rot0, root0, pelvis, offsets, kind, hand, targets, grasp_z, src_z, floor_ankles, pelvis_max=PELVIS_Z_M[1]):
     """The body takes most of the grasp's change in height; where the arms then cannot
     reach, it crouches deeper (or stands taller) and brings its pelvis nearer, in a few
     tries. Returns (rot, root, joints, the holding wrists' largest miss)."""
     for share, dy in ((BODY_SHARE, 0.0), (1.0, 0.0), (1.0, -0.08), (1.3, -0.08), (1.3, -0.16), (1.6, -0.16)):
         dz = share * (grasp_z - src_z)
-        pz = float(np.clip(pelvis[2] + dz, *PELVIS_Z_M))
+        pz = float(np.clip(pelvis[2] + dz, PELVIS_Z_M[0], pelvis_max))
         root = root0 + np.array([0.0, dy * np.sign(pelvis[1] or 1.0), pz - pelvis[2]])
         rot = solve_legs(rot0, root, offsets, floor_ankles)
         tg = list(targets)
@@ -132,11 +160,13 @@ def adapt_lift_anchor(source: AnchorPose, kind: str, height: float, width: float
         return refuse("source feet not on the floor")
     spec = draw_lift_object(kind, height, width, rng)
     hand = int(rng.integers(2))                     # suitcase: the hand on the handle
-    if kind in ("box", "stool", "chair"):
-        # a box on its sides at a drawn share of its height; a stool or chair by the two
-        # side edges of its seat
+    raised = kind == "raised_box"
+    if kind in ("box", "stool", "chair", "raised_box"):
+        # a box on its sides at a drawn share of its height (a raised one: above its
+        # table's top); a stool or chair by the two side edges of its seat
         z = (float(np.clip(height * rng.uniform(0.45, 0.8), 0.06, height - 0.03)) if kind == "box"
-             else height - spec.params["seat_thickness"] / 2)
+             else spec.params["elevation"] + float(np.clip(height * rng.uniform(0.35, 0.7), 0.05, height - 0.03))
+             if raised else height - spec.params["seat_thickness"] / 2)
         targets = [np.array([-(width / 2 + WRIST_OFF_M), 0.0, z]), np.array([width / 2 + WRIST_OFF_M, 0.0, z])]
         # the source's hands: left at +X or -X (the box's +X runs from the left hand to the right)
         if joints[ARMS[0][2], 0] > joints[ARMS[1][2], 0]:
@@ -150,22 +180,32 @@ def adapt_lift_anchor(source: AnchorPose, kind: str, height: float, width: float
         targets[hand] = np.array([0.0, 0.0, grasp_z])
         src_z = float(joints[ARMS[hand][2], 2])
     hands = _hand_mask(offsets)
+    rot0, pelvis_max = source.rotations, PELVIS_Z_M[1]
+    if raised:
+        # a grasp over a table is reached standing: the stoop is taken out by how high it
+        # is, and the pelvis no higher than the straight legs (95% of hip-knee-ankle) allow
+        rot0 = upright(source.rotations, source.root, offsets, UPRIGHT_MAX * float(np.clip((grasp_z - 0.45) / 0.45, 0, 1)))
+        leg = min(np.linalg.norm(offsets[k]) + np.linalg.norm(offsets[a]) for _, k, a, _ in LEGS)
+        pelvis_max = min(pelvis_max, float(joints[[LEGS[0][2], LEGS[1][2]], 2].min() - soles0.min())
+                         + 0.95 * leg - float(np.mean([offsets[h][2] for h, _, _, _ in LEGS])))
     # a body in the way of the object: the object gets shallower (down to 15 cm), then
-    # the person stands a little further from it (feet and all), in a few tries
-    for away in (0.0, 0.05, 0.1, 0.15):
+    # the person stands a little further from it (feet and all), in a few tries; standing
+    # up to a raised box (the stoop taken out), the farthest stance from which the arms
+    # reach it
+    for away in ((0.1, 0.05, 0.0, -0.05, -0.1, -0.15, -0.2, -0.25) if raised else (0.0, 0.05, 0.1, 0.15)):
         shift = np.array([0.0, away * np.sign(joints[0, 1] or 1.0), 0.0])
         floor_ankles = []
         for k, (_, _, ankle, _) in enumerate(LEGS):
             t = joints[ankle] + shift
             t[2] -= soles0[k]
             floor_ankles.append(t)
-        rot, root, pos, miss = _reach(source.rotations, source.root + shift, joints[0] + shift, offsets, kind, hand,
-                                      targets, grasp_z, src_z, floor_ankles)
+        rot, root, pos, miss = _reach(rot0, source.root + shift, joints[0] + shift, offsets, kind, hand,
+                                      targets, grasp_z, src_z, floor_ankles, pelvis_max)
         if miss > REACH_TOLERANCE_M:
             continue
         verts = posed_surface(rot, root, offsets)
         for _ in range(8):
-            sd = spec.box_signed_distance(verts)
+            sd = spec.rollout_spec().box_signed_distance(verts)     # a raised box's table too
             pen = float(max(0.0, -sd[~hands].min()))
             key = "depth" if "depth" in spec.params else "seat_depth"
             if pen <= MAX_PENETRATION_M or spec.params[key] <= 0.15:
@@ -178,7 +218,7 @@ def adapt_lift_anchor(source: AnchorPose, kind: str, height: float, width: float
     feet_miss = max(float(np.linalg.norm(pos[leg[2]] - t)) for leg, t in zip(LEGS, floor_ankles))
     if feet_miss > 0.02:
         return refuse(f"a foot misses the floor by {feet_miss * 100:.0f} cm")
-    sd = spec.box_signed_distance(verts)
+    sd = spec.rollout_spec().box_signed_distance(verts)
     pen = float(max(0.0, -sd[~hands].min()))
     holding = [ARMS[0][2], ARMS[1][2]] if kind != "suitcase" else [ARMS[hand][2]]
     contact = float(np.abs(spec.box_signed_distance(pos[holding])).max())
@@ -193,7 +233,7 @@ def adapt_lift_anchor(source: AnchorPose, kind: str, height: float, width: float
         return refuse(f"a vertex {-checks['lowest_m'] * 100:.1f} cm under the floor")
     tag = name or f"{source.name}|{kind}"
     grip = ("handle" if kind == "suitcase" else "seat edges" if kind in ("stool", "chair")
-            else "sides-low" if grasp_z < 0.3 else "sides")
+            else "on a table" if raised else "sides-low" if grasp_z < 0.3 else "sides")
     return Adapted(AnchorPose(tag, "lift", rot, root, offsets, spec, refit=False), source.name, grip, checks)
 
 

@@ -17,7 +17,8 @@ import numpy as np
 
 from core.errors import InputError
 
-KINDS = ("chair", "stool", "bench", "box", "mesh", "bar_stool", "table", "armchair", "sofa", "ball", "suitcase")
+KINDS = ("chair", "stool", "bench", "box", "mesh", "bar_stool", "table", "armchair", "sofa", "ball", "suitcase",
+         "raised_box")
 #: kinds a person sits on; every one has a ``seat_height`` parameter (the top it is sat on)
 SEAT_KINDS = ("chair", "stool", "bench", "bar_stool", "table", "armchair", "sofa", "ball")
 
@@ -63,6 +64,15 @@ class ObjectSpec:
     ball: seat_height (= the diameter: the top of the sphere, which rests on the floor).
     suitcase: width, depth, height (the body, on the floor), handle_length,
         handle_height (the bar's centre over the body's top), handle_radius.
+    raised_box: width, depth, height (the box), elevation (its bottom over the floor: it
+        stands on a table), support_width, support_depth (the table's top), support_front
+        (how far the table's front edge is in front of the box's front face),
+        support_thickness. Its frame is the floor under the box's bottom centre (the
+        generation's canonical frame for an object off the floor, ``core.generate.scene``),
+        so the floor stays z = 0 for the rollouts. ``boxes()`` is the box alone (what is
+        lifted: its mesh, point cloud and metrics); ``support_boxes()`` the table, which
+        the adapted anchors and the rollouts' collision prune (``rollout_spec``) also keep
+        clear of.
     mesh: path (a mesh file; loaded by the caller).
     """
 
@@ -91,6 +101,10 @@ class ObjectSpec:
         if self.kind == "box":
             w, d, h = p["width"], p["depth"], p["height"]
             return [(np.array([-w / 2, -d / 2, 0.0]), np.array([w / 2, d / 2, h]))]
+        if self.kind == "raised_box":
+            w, d, h, e = p["width"], p["depth"], p["height"], p["elevation"]
+            box = [(np.array([-w / 2, -d / 2, e]), np.array([w / 2, d / 2, e + h]))]
+            return box + (self.support_boxes() if p.get("with_support") else [])
         if self.kind in ("chair", "stool", "bench"):
             h, w, d = p["seat_height"], p["seat_width"], p["seat_depth"]
             t, leg = p.get("seat_thickness", 0.04), p.get("leg", 0.04)
@@ -107,6 +121,21 @@ class ObjectSpec:
                 boxes.append((np.array([-w / 2, y0, h - t]), np.array([w / 2, y0 + back_t, h + back_h])))
             return boxes
         raise InputError(f"an object of kind {self.kind!r} has no parametric boxes")
+
+    def support_boxes(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The table a raised box stands on (its top and four legs); [] for the others."""
+        if self.kind != "raised_box":
+            return []
+        p = self.params
+        e, t, leg = p["elevation"], p.get("support_thickness", 0.03), 0.045
+        sw, sd = p["support_width"], p["support_depth"]
+        y1 = p["depth"] / 2 + p["support_front"]          # the table's front edge
+        y0 = y1 - sd
+        boxes = [(np.array([-sw / 2, y0, e - t]), np.array([sw / 2, y1, e]))]
+        for x in (-sw / 2 + 0.04, sw / 2 - 0.04 - leg):
+            for y in (y0 + 0.04, y1 - 0.04 - leg):
+                boxes.append((np.array([x, y, 0.0]), np.array([x + leg, y + leg, e - t])))
+        return boxes
 
     def mesh(self) -> tuple[np.ndarray, np.ndarray]:
         """(V, 3) vertices, (F, 3) faces in the object's canonical frame."""
@@ -141,9 +170,13 @@ class ObjectSpec:
         """The object as the rollouts' collision prune sees it: a bar stool without its
         rungs (the feet come off the footrest through where the rung is in the backwards
         motion the clips give; issue 16: without this no bar-stool tree survives its
-        landing node). The mesh, point cloud and metrics keep every part."""
+        landing node); a raised box with the table under it. The mesh, point cloud and
+        metrics keep the object's own parts."""
         if self.kind == "bar_stool":
             return ObjectSpec(self.kind, dict(self.params, footrest_height=0.0))
+        if self.kind == "raised_box":
+            # the rollouts keep out of the table under the box too
+            return ObjectSpec(self.kind, dict(self.params, with_support=1.0))
         return self
 
     def to_json(self) -> dict:

@@ -3,7 +3,8 @@ object's +Y, its front, to the right; Z up) and from its front, the object's par
 filled grey (a ball as a disc), the posed body surface as dots, the skeleton as lines,
 the floor as a line; a caption with the kind, the seat height, where the feet are and
 the pelvis's height over the seat top (cm); for a lift anchor the object's height and
-width, the grip, the holding wrists' distance to its surface.
+width, the grip, the holding wrists' distance to its surface (a raised box: the table under
+it drawn lighter, its top's height).
 
 ``anchor_sheet(adapted)`` -> (H, W, 3) uint8, for ``write_png``.
 """
@@ -18,6 +19,7 @@ from core.factory.pictures.raster import Canvas
 CELL = (236, 300)          # (width, height) of one view, pixels
 COLUMNS = 4                # anchors per row (each anchor: side + front view)
 _OBJECT = (170, 170, 178)
+_SUPPORT = (212, 212, 218)   # the table under a raised box
 _BODY = (222, 150, 110)
 _BONES = (60, 60, 70)
 _FLOOR = (90, 130, 90)
@@ -56,6 +58,8 @@ def render_view(anchor, axis: int, size=CELL, centre_y: float = 0.0) -> np.ndarr
     lo_x = (centre_y if axis == 1 else 0.0) - span * w / h / 2
     canvas = Canvas(w, h, (lo_x, lo_x + span * w / h), (-0.08, span - 0.08))
     spec = anchor.object
+    for lo, hi in spec.support_boxes():
+        _fill_rect(canvas, lo[axis], hi[axis], lo[2], hi[2], _SUPPORT)
     for lo, hi in spec.boxes():
         _fill_rect(canvas, lo[axis], hi[axis], lo[2], hi[2], _OBJECT)
     for c, r in spec.spheres():
@@ -88,6 +92,8 @@ def anchor_sheet(adapted, columns: int = COLUMNS) -> np.ndarray:
             line = f"PELVIS +{ch['pelvis_over_seat_m'] * 100:.1f} PEN {ch['penetration_m'] * 100:.1f}CM {item.source}"
         else:                          # a lift anchor: height x width, the grip
             title = f"{a.object.kind} {ch['height_m'] * 100:.0f}X{ch['width_m'] * 100:.0f}CM {item.feet}"
+            if "elevation" in a.object.params:
+                title += f" {a.object.params['elevation'] * 100:.0f}CM UP"
             line = (f"WRISTS {ch['wrist_surface_m'] * 100:.1f} PEN {ch['penetration_m'] * 100:.1f}CM "
                     f"{item.source}")
         draw_text(sheet, title, x0 + 4, y0 + 4, scale=2)

@@ -69,7 +69,9 @@ def object_sdf(anchor: AnchorPose) -> GridSDF:
     v, f = anchor.object.mesh()
     if anchor.object.kind == "mesh":
         return GridSDF.from_mesh(v, f, spacing=0.03)
-    return GridSDF.from_function(anchor.object.rollout_spec().box_signed_distance, v.min(0), v.max(0))
+    spec = anchor.object.rollout_spec()
+    v = np.concatenate([v] + [np.stack(b) for b in spec.support_boxes()])   # the grid covers a raised box's table
+    return GridSDF.from_function(spec.box_signed_distance, v.min(0), v.max(0))
 
 
 def canonical_samples(rot: torch.Tensor, root: torch.Tensor, joints: torch.Tensor, offsets) -> tuple[torch.Tensor, torch.Tensor]:
