@@ -139,9 +139,14 @@ def configure_torch(device: str, threads: int) -> str:
     return "cpu"
 
 
-def _weights_for(weights_dir: str | None, action: str) -> str | None:
-    if weights_dir and os.path.isdir(os.path.join(weights_dir, action)):
-        return os.path.join(weights_dir, action)
+def _weights_for(weights_dir: str | None, action: str, raised: bool = False) -> str | None:
+    """The Weights preference's folder for an action (its ``lift_raised/`` for an object on
+    a table, when it has one); None: the shipped weights (core picks ``lift_raised``)."""
+    if not weights_dir:
+        return None
+    for name in ((f"{action}_raised",) if raised else ()) + (action,):
+        if os.path.isdir(os.path.join(weights_dir, name)):
+            return os.path.join(weights_dir, name)
     return None
 
 
@@ -153,7 +158,7 @@ def nifty_steps(i: Inputs):
         action=i.action, vertices=i.vertices, faces=i.faces, start_xy=tuple(i.start_xy),
         facing_deg=float(i.facing_deg), bone_lengths=tuple(float(x) for x in i.bone_lengths),
         num_samples=i.num_samples, seed=i.seed, steps=i.steps, guidance=i.guidance, cfg=i.cfg,
-        front=i.front, weights_dir=_weights_for(i.weights_dir, i.action),
+        front=i.front, weights_dir=_weights_for(i.weights_dir, i.action, gen.is_raised(i.vertices)),
         finish_feet=False,  # Clean Up Feet is applied when a candidate is keyed (apply.py): it can be toggled after
     )
     return gen.generate_interaction_steps(request)

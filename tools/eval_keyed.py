@@ -3,7 +3,7 @@ the add-on (bpy wheel, headless), scored on the skinned character as Blender eva
 
     python tools/eval_keyed.py [--scenes 30] [--actions sit lift] [--fps 30] [--cmu 12]
                                [--generalisation | --data DATA/val] [--no-cleanup] [--kinds KIND ...]
-                               [--json OUT.json]
+                               [--raise LO HI] [--json OUT.json]
 
 Scenes: the evaluation's library scenes (``core.factory.evaluation.scenes``, the object's
 canonical frame as the world, the character where the scene's person starts, facing its
@@ -11,7 +11,8 @@ way; ``--front auto`` as the add-on's default), or with ``--generalisation`` sea
 built here whose proportions the library does not draw, or with ``--data`` held-out scenes
 from a dataset split (``python -m core data``'s ``val``: a held-out motion's fitted object,
 placed 1-5 m away; its start pose is not used, the character stands where the scene's
-person starts). Each scene: Generate (10
+person starts); ``--raise LO HI`` stands each scene's object on a surface LO-HI m up (a box
+on a table: the surface is not modelled). Each scene: Generate (10
 candidates, the product's generator, the weights' defaults), the best candidate keyed
 with Clean Up Feet (unless ``--no-cleanup``), then per frame the character's evaluated
 mesh and bones.
@@ -32,6 +33,9 @@ Columns (per action; means over the motions unless said):
   front     % of scenes whose chosen front is the object's true one (``core.objects.front.
             front_is_right``: the open side of a seat with a back, a long side of an elongated
             object; stools and near-square boxes and tables have none to score)
+  table     lift from a table (``--raise``, raised dataset scenes): % of motions whose body
+            never goes more than 2 cm into the table's top (a generic table, ``table_boxes``),
+            % whose final wrists are both over its top, the final pelvis height (5/50/95)
   floating  % of motions with both soles more than 5 cm over the floor in some frame of the
             walk (before the last second and before the pelvis first drops 10 cm under
             its start: walking keeps a foot down; a body lifted onto a tall seat too early
@@ -180,6 +184,40 @@ def _both_hands(heads, vertices, faces) -> bool:
     return both_hands_on(joints, object_geometry(np.asarray(vertices, np.float64), np.asarray(faces)))
 
 
+TABLE_MARGIN_M = 0.10     # the table under a raised object: its top this much wider on every side
+TABLE_TOP_M = 0.03        # ... and this thick
+
+
+def table_boxes(vertices):
+    """[(lo (3,), hi (3,))] the generic table under a raised object (scored and drawn, not
+    given to Generate): its top under the object, TABLE_MARGIN_M wider on every side, and
+    four legs at its corners."""
+    v = np.asarray(vertices, np.float64)
+    lo, hi, e = v[:, :2].min(0) - TABLE_MARGIN_M, v[:, :2].max(0) + TABLE_MARGIN_M, float(v[:, 2].min())
+    boxes = [(np.array([lo[0], lo[1], e - TABLE_TOP_M]), np.array([hi[0], hi[1], e]))]
+    for x in (lo[0], hi[0] - 0.05):
+        for y in (lo[1], hi[1] - 0.05):
+            boxes.append((np.array([x, y, 0.0]), np.array([x + 0.05, y + 0.05, e - TABLE_TOP_M])))
+    return boxes
+
+
+def _on_a_table(verts, heads, vertices):
+    """A lift from a table: how deep the body goes into the table's top (every 3rd frame,
+    the whole motion: the character ends beside it), whether both final wrists are over
+    the table's top (on the object, not reaching under it), the final pelvis height."""
+    (lo, hi), = table_boxes(vertices)[:1]
+    c, half = (lo + hi) / 2, (hi - lo) / 2
+    depth = 0.0
+    for f in range(0, len(verts), 3):
+        q = np.abs(verts[f] - c) - half
+        inside = np.minimum(q.max(-1), 0.0)
+        depth = max(depth, float(-inside.min()))
+    top = float(hi[2])
+    wrists = np.array([heads["left_wrist"][-1], heads["right_wrist"][-1]])
+    return {"table_depth_m": depth, "wrists_over_top": bool((wrists[:, 2] > top + 0.02).all()),
+            "pelvis_last_m": float(heads["pelvis"][-1, 2])}
+
+
 def _generalisation_scenes(action, count, seed, start_state, offsets):
     """Objects of the library's kinds with proportions outside its draws, 1-5 m in front."""
     import sys as _sys
@@ -231,7 +269,7 @@ def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None, refused=None,
     rows = []
     refused = [] if refused is None else refused
     for i, scene in enumerate(scenes):
-        if kinds and scene.kind not in kinds:
+        if kinds and scene.kind.removesuffix(RAISED_SUFFIX) not in kinds:
             continue  # (the others keep their seeds: each scene's seed is its place in the list)
         for o in list(bpy.data.objects):
             bpy.data.objects.remove(o, do_unlink=True)
@@ -268,6 +306,8 @@ def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None, refused=None,
         row["front_right"] = (front_is_right(scene.kind, scene.vertices, job.result.world_from_objects[job.result.best][:2, 1])
                               if scene.source.startswith("library:") or scene.source.startswith("generalisation")
                               else None)
+        if action == "lift" and float(np.asarray(scene.vertices)[:, 2].min()) > 0.02:
+            row.update(_on_a_table(verts, heads, scene.vertices))
         if action == "lift":
             row["both_hands"] = _both_hands(heads, scene.vertices, scene.faces)
             row["wrists_last"] = [heads["left_wrist"][-1].tolist(), heads["right_wrist"][-1].tolist()]
@@ -354,6 +394,12 @@ def summarize(rows):
     hands = [r["both_hands"] for r in rows if "both_hands" in r]
     if hands:
         s["pct_both_hands"] = 100.0 * float(np.mean(hands))
+    tables = [r for r in rows if "table_depth_m" in r]
+    if tables:
+        s["pct_table_2cm"] = 100.0 * float(np.mean([r["table_depth_m"] <= 0.02 for r in tables]))
+        s["pct_wrists_over_top"] = 100.0 * float(np.mean([r["wrists_over_top"] for r in tables]))
+        s["pelvis_last_cm"] = [round(100 * float(np.percentile([r["pelvis_last_m"] for r in tables], q)), 1)
+                               for q in (5, 50, 95)]
     seats = [r["pelvis_over_seat_m"] for r in rows if "pelvis_over_seat_m" in r]
     if seats:
         s["pelvis_over_seat_cm"] = [round(100 * float(np.percentile(seats, q)), 1) for q in (5, 50, 95)]
@@ -395,6 +441,23 @@ def _use_weights(folder: Path) -> None:
     job_mod.get_preferences = lambda context=None: dataclasses.replace(original(context), weights_dir=str(folder))
 
 
+RAISED_SUFFIX = " on a table"
+
+
+def raised_scenes(scenes, lo: float, hi: float, seed: int = 0):
+    """Each scene's object lifted onto a surface a seeded ``lo``-``hi`` m up (its kind
+    named "... on a table")."""
+    import dataclasses
+
+    rng = np.random.default_rng(50_000 + seed)
+    out = []
+    for scene in scenes:
+        up = float(rng.uniform(lo, hi))
+        out.append(dataclasses.replace(scene, vertices=np.asarray(scene.vertices) + [0.0, 0.0, up],
+                                       kind=scene.kind + RAISED_SUFFIX, source=f"{scene.source}@{up:.2f}m"))
+    return out
+
+
 def per_kind(rows):
     """summarize() per object kind, kinds sorted."""
     return {k: summarize([r for r in rows if r["kind"] == k]) for k in sorted({r["kind"] for r in rows})}
@@ -416,6 +479,9 @@ def main(argv=None) -> int:
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--weights", type=Path, default=None,
                    help="a folder holding sit/ and/or lift/ weights folders (the add-on's Weights preference)")
+    p.add_argument("--raise", dest="raise_m", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                   help="stand every scene's object on a surface LO-HI m up (seeded per scene; the surface itself "
+                        "is not modelled): lifts from a table or shelf")
     p.add_argument("--steps", type=int, default=None,
                    help="the panel's Steps (default: the panel's own; the panel passes it over the weights' defaults)")
     args = p.parse_args(argv)
@@ -440,6 +506,8 @@ def main(argv=None) -> int:
             scenes = _generalisation_scenes(action, args.scenes, 0, start, skeleton.offsets)
         else:
             scenes = scenes_from_library(action, args.scenes, start, skeleton.offsets, 0)
+        if args.raise_m is not None:
+            scenes = raised_scenes(scenes, *args.raise_m)
         refused = []
         rows = run_scenes(bpy, action, scenes, args.fps, not args.no_cleanup, log, args.kinds, refused, args.steps)
         summary = summarize(rows)
@@ -456,7 +524,9 @@ def main(argv=None) -> int:
         for kind, s in v["per_kind"].items():
             print(f"  {kind:24s} {s['n']:3d} {s['pct_d2o_2cm']:6.1f} {s['pct_pen_2cm'] if s['pct_pen_2cm'] is not None else float('nan'):6.1f} "
                   f"{s.get('pelvis_over_seat_cm', '-')} {s['pct_below_1cm']:5.1f} {s.get('pct_both_hands', '-')} "
-                  f"{s['pct_floating']:5.1f}")
+                  f"{s['pct_floating']:5.1f}"
+                  + (f"  table<=2cm {s['pct_table_2cm']:.1f} wrists_over_top {s['pct_wrists_over_top']:.1f} "
+                     f"pelvis_cm {s['pelvis_last_cm']}" if "pct_table_2cm" in s else ""))
     if args.json:
         args.json.write_text(json.dumps(report, indent=1))
     import os

@@ -4,9 +4,13 @@ sit-down seen from the side and from above: where the feet stand and swing besid
 solid seat.
 
     python tools/render_way_in.py [--action sit] [--scene lib:16] [--frames 93 99 105] [--out docs/way_in.png]
+                                  [--data DATA/val] [--raise H] [--weights FOLDER]
 
 ``lib:N``: the N-th of the 100 library scenes of the action; ``gen:N``: the N-th of its
-20 generalisation ones (``--action lift``: a lift's last frames, the hands at the object).
+20 generalisation ones (``--action lift``: a lift's last frames, the hands at the object);
+``val:N``: the N-th of 24 held-out scenes of ``--data``. ``--raise H`` stands the object
+on a table H m high (drawn grey: ``eval_keyed.table_boxes``, the table it scores; only the
+object is the target).
 One row: the frames from the side, then from above (one scene per
 run: a second character keyed in the same Blender session did not render). Run it per
 scene and on two versions of the code, and stack the rows (``tools/render_seat_side.py
@@ -33,26 +37,36 @@ def main(argv=None) -> int:
     p.add_argument("--scene", default="lib:16")
     p.add_argument("--frames", nargs="+", type=int, default=[96, 105, 114])
     p.add_argument("--out", type=Path, default=REPO / "docs" / "way_in.png")
+    p.add_argument("--data", type=Path, default=None)
+    p.add_argument("--raise", dest="raise_m", type=float, default=None)
+    p.add_argument("--weights", type=Path, default=None, help="a folder holding sit/ and/or lift/ (as eval_keyed's)")
     args = p.parse_args(argv)
     import bpy
 
     import eval_keyed as ek
     from render_demo import _camera, _scene, render_frames, write_png
 
-    from core.factory.evaluation.scenes import scenes_from_library
+    from core.factory.evaluation.scenes import scenes_from_dataset, scenes_from_library
     from core.generate import load_models
     from core.skeleton import Skeleton
     from nifty_blender import job as job_mod
 
     scene = _scene(bpy, resolution=(260, 260))
+    if args.weights is not None:
+        ek._use_weights(args.weights.resolve())
     skeleton = Skeleton.template()
     start = load_models(args.action).start_pose.state(skeleton).numpy()
     sets = {"lib": lambda: scenes_from_library(args.action, 100, start, skeleton.offsets, 0),
-            "gen": lambda: ek._generalisation_scenes(args.action, 20, 0, start, skeleton.offsets)}
+            "gen": lambda: ek._generalisation_scenes(args.action, 20, 0, start, skeleton.offsets),
+            "val": lambda: scenes_from_dataset(args.data, 24, 0)}
     rows = []
     for name in [args.scene]:   # (one per run, see above)
         which, index = name.split(":")
         test = sets[which]()[int(index)]
+        if args.raise_m:
+            import dataclasses
+
+            test = dataclasses.replace(test, vertices=np.asarray(test.vertices) + [0.0, 0.0, args.raise_m])
         for o in list(bpy.data.objects):
             bpy.data.objects.remove(o, do_unlink=True)
         rig, _ = ek._character(bpy)
@@ -61,6 +75,13 @@ def main(argv=None) -> int:
         rig.rotation_euler = (0.0, 0.0, math.atan2(person[1, 0], person[0, 0]))
         obj = ek._mesh_object(bpy, test.kind, test.vertices, test.faces)
         obj.color = (0.85, 0.45, 0.3, 1.0)
+        v = np.asarray(test.vertices)
+        if v[:, 2].min() > 0.02:   # a raised object: the table it stands on, as eval_keyed scores it
+            from core.factory.anchors.objects import union_of_boxes
+
+            tv, tf = union_of_boxes(ek.table_boxes(v))
+            table = ek._mesh_object(bpy, "table", tv, tf)
+            table.color = (0.6, 0.6, 0.62, 1.0)
         bpy.context.view_layer.update()
         s = scene.nifty
         s.target, s.character, s.object_front = obj, rig, "AUTO"

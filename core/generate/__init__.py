@@ -19,7 +19,7 @@ _WHERE = {
     "generate_interaction": "path", "generate_interaction_steps": "path", "sampling_plan": "path",
     "FRONTS": "request", "MAX_OBJECT_M": "request", "MAX_START_DISTANCE_M": "request", "MIN_OBJECT_M": "request",
     "GenerationRequest": "request", "GenerationResult": "request",
-    "check_mesh": "scene", "object_frame_matrix": "scene", "prepare_scene": "scene",
+    "check_mesh": "scene", "is_raised": "scene", "object_frame_matrix": "scene", "prepare_scene": "scene",
     "GenerationSettings": "settings",
 }
 

@@ -20,6 +20,10 @@ from core.guidance import interaction_guidance
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 ACTIONS = ("sit", "lift")
+#: the weights folder for a lift of an object standing on a table or shelf (issue 16): the
+#: lift weights fine-tuned on raised boxes too; floor objects keep ``lift`` (each where its
+#: model card's per-kind table says it is better)
+RAISED_LIFT = "lift_raised"
 
 
 @dataclass(frozen=True)
@@ -44,6 +48,16 @@ def weights_folder(action: str, weights_dir: str | None = None) -> Path:
     if action not in ACTIONS:
         raise InputError(f"action must be 'sit' or 'lift', got {action!r}")
     return Path(weights_dir) if weights_dir else WEIGHTS_DIR / action
+
+
+def request_weights_dir(action: str, weights_dir: str | None, raised: bool) -> str | None:
+    """The weights folder a request runs on: its own when it names one, else for the lift
+    of a raised object the shipped :data:`RAISED_LIFT` folder, else None (the action's)."""
+    if weights_dir:
+        return weights_dir
+    if action == "lift" and raised and (WEIGHTS_DIR / RAISED_LIFT).is_dir():
+        return str(WEIGHTS_DIR / RAISED_LIFT)
+    return None
 
 
 @functools.lru_cache(maxsize=4)

@@ -31,9 +31,9 @@ from core.generate.finish import finish_motion
 from core.generate.hands import hands_penalty
 from core.generate.jumps import jump_penalty
 from core.generate.limits import check_request
-from core.generate.models import InteractionModels, load_models
+from core.generate.models import InteractionModels, load_models, request_weights_dir
 from core.generate.request import GenerationRequest, GenerationResult
-from core.generate.scene import prepare_scene
+from core.generate.scene import is_raised, prepare_scene
 from core.generate.settings import GenerationSettings
 from core.generate.smooth import SmoothingConfig, smooth_motions
 from core.motion.motion import Motion
@@ -84,7 +84,8 @@ def generate_interaction_steps(
     ``models``: default the request's weights folder (cached); the evaluation passes
     variants (another field, other settings) of the same weights."""
     check_request(request)  # before loading anything: the settings' ranges, the action
-    models = models or load_models(request.action, request.weights_dir)
+    models = models or load_models(request.action, request_weights_dir(
+        request.action, request.weights_dir, is_raised(np.asarray(request.vertices, dtype=np.float64))))
     scene = prepare_scene(request, models)
     settings = models.settings.overridden_by(request)
     guidance = models.guidance(settings)

@@ -62,8 +62,12 @@ def front_name(direction: np.ndarray) -> str:
 
 def is_raised(vertices: np.ndarray) -> bool:
     """Whether an object stands off the floor (on a table or shelf): its lowest point
-    more than :data:`FLOOR_TOLERANCE_M` over z = 0."""
-    return float(np.asarray(vertices)[:, 2].min()) > FLOOR_TOLERANCE_M
+    more than :data:`FLOOR_TOLERANCE_M` over z = 0; False for vertices that are not a
+    finite (V, 3) array (``check_mesh`` says what is wrong with them)."""
+    v = np.asarray(vertices)
+    if v.ndim != 2 or v.shape[1:] != (3,) or not len(v) or not np.isfinite(v).all():
+        return False
+    return float(v[:, 2].min()) > FLOOR_TOLERANCE_M
 
 
 def check_mesh(vertices: np.ndarray, faces: np.ndarray, action: str | None = None) -> None:
