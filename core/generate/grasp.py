@@ -16,6 +16,12 @@ to keep it ``hand_clear_m`` over the floor (``HAND_BOX``: a 12 cm parcel's
 hands, pushed down with their orientation kept, had their fingers through the floor, and
 held above, 6-7 cm off its top, they missed it: generalisation lifts, 2026-12-24).
 
+An object standing on a table or shelf (its lowest point over the floor: ``scene.is_raised``)
+has that surface for its floor: no wrist ends lower than ``raised_low_m`` over it and the
+hands are kept ``hand_clear_m`` over it (the shipped floor-lift model, asked for a box on
+a table, stooped and reached for its bottom edge at the table's top: the wrists ended under
+the top in 22 of 22 held-out raised scenes, 2026-12-24).
+
 Both hands hold the object from opposite sides (``core.generate.hands``' test, the lift
 measure's): where both wrists reach for it but their nearest surface points lie on one
 side (measured on 60 library lifts, 2026-12-18: 8 of the 9 that missed had both wrists
@@ -37,6 +43,7 @@ import torch
 from core.generate.feet import local_from_world, smootherstep, two_bone_ik
 from core.generate.hands import wrist_terms
 from core.generate.legs_clear import object_query
+from core.generate.scene import is_raised
 from core.motion.motion import Motion
 from core.objects.point_cloud import face_areas, points_from_barycentric, sample_surface
 from core.rotations import matrix_from_axis_angle, quat_from_matrix
@@ -66,7 +73,8 @@ class GraspConfig:
     """reach_m: a wrist within this of the surface in the last frame is reaching for it;
     gap_m: where it ends (m off the surface); fade_s: the correction fades in over this;
     low_m: no wrist moved below this height (m); hand_clear_m: a moved hand kept this far
-    over the floor (m)."""
+    over the floor (m); raised_low_m: on a raised object no wrist ends lower than this over
+    the surface it stands on (m)."""
 
     reach_m: float = 0.20
     gap_m: float = 0.03
@@ -75,6 +83,7 @@ class GraspConfig:
     regrip_m: float = 0.30
     opposite_m2: float = 0.004
     hand_clear_m: float = 0.01
+    raised_low_m: float = 0.05
 
 
 def surface_samples(vertices: np.ndarray, faces: np.ndarray, count: int = POINTS) -> tuple[np.ndarray, np.ndarray]:
@@ -92,14 +101,16 @@ def surface_samples(vertices: np.ndarray, faces: np.ndarray, count: int = POINTS
 
 
 def _target(wrist: np.ndarray, surface: np.ndarray, config: GraspConfig,
-            normals: np.ndarray | None = None) -> np.ndarray:
+            normals: np.ndarray | None = None, floor_z: float = 0.0) -> np.ndarray:
     """(3,) a wrist, (n, 3) surface points -> (n, 3) where the wrist ends for each: the
     point backed off by ``gap_m`` towards the wrist (or along ``normals`` (n, 3), for a hand
     moved to another grip), and not below the wrist's own height where that is under
-    ``low_m``, nor below ``low_m`` otherwise (module docstring)."""
+    ``low_m``, nor below ``low_m`` otherwise; on a raised object (``floor_z`` > 0, the
+    surface it stands on) not below ``raised_low_m`` over that (module docstring)."""
     away = wrist - surface if normals is None else normals
     out = surface + config.gap_m * away / np.maximum(np.linalg.norm(away, axis=-1, keepdims=True), 1e-12)
-    out[:, 2] = np.maximum(out[:, 2], min(float(wrist[2]), config.low_m))
+    low = min(float(wrist[2]), config.low_m) if floor_z <= 0.0 else floor_z + config.raised_low_m
+    out[:, 2] = np.maximum(out[:, 2], low)
     return out
 
 
@@ -142,7 +153,7 @@ def _opposite_pair(wrists: np.ndarray, points: np.ndarray, normals: np.ndarray,
 
 
 def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = GraspConfig(),
-                  normals: np.ndarray | None = None, arms=None, inside=None) -> np.ndarray:
+                  normals: np.ndarray | None = None, arms=None, inside=None, floor_z: float = 0.0) -> np.ndarray:
     """(2, 3) last-frame wrists, (P, 3) surface samples (and their outward normals, for
     moving the hands to opposite sides) -> (2, 3) where each wrist should end (NaN: it
     stays). ``arms``: per arm (left, right) its shoulder (3,) and length (m), or None: a
@@ -150,7 +161,8 @@ def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = 
     keyed: the right wrist went for the backrest's side, 5.7 cm past what the arm reaches
     from where the body stands, and stopped there), the nearest point where it can reach
     none within ``reach_m``. ``inside``: the object's inside test for moved grips
-    (``_opposite_pair``)."""
+    (``_opposite_pair``). ``floor_z``: the surface a raised object stands on (0: the floor);
+    a wrist on such an object lower than ``raised_low_m`` over it is moved up."""
     tree = scipy.spatial.cKDTree(points)
     dist, idx = tree.query(wrists)
     # barely opposite hands are regripped too: on a library stool the nearest points'
@@ -159,7 +171,7 @@ def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = 
     if normals is not None and (dist <= config.reach_m).all() and not held:
         pair = _opposite_pair(wrists, points, normals, config, arms, inside)
         if pair is not None:
-            return pair
+            return _over(pair, floor_z, config)
     out = np.full((2, 3), np.nan)
     sunk = inside(wrists) if inside is not None else np.zeros(2, dtype=bool)
     for k in range(2):
@@ -170,16 +182,30 @@ def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = 
             out_dir = points[idx[k]] - wrists[k]
             out[k] = points[idx[k]] + config.gap_m * out_dir / max(float(np.linalg.norm(out_dir)), 1e-12)
             continue
+        if floor_z > 0.0 and dist[k] <= config.gap_m and wrists[k, 2] < floor_z + config.raised_low_m:
+            # on the object but down at the table's top (by a raised box's bottom edge)
+            out[k] = wrists[k] + [0.0, 0.0, floor_z + config.raised_low_m - wrists[k, 2]]
+            continue
         if not config.gap_m < dist[k] <= config.reach_m:
             continue
-        out[k] = _target(wrists[k], points[idx[k]][None], config)[0]
+        out[k] = _target(wrists[k], points[idx[k]][None], config, floor_z=floor_z)[0]
         if arms is not None and not _within_reach(out[k][None], arms[k])[0]:
             near = np.flatnonzero(np.linalg.norm(points - wrists[k], axis=-1) <= config.reach_m)
-            t = _target(wrists[k], points[near], config)
+            t = _target(wrists[k], points[near], config, floor_z=floor_z)
             reachable = _within_reach(t, arms[k])
             if reachable.any():
                 out[k] = t[reachable][np.argmin(np.linalg.norm(t[reachable] - wrists[k], axis=-1))]
-    return out
+    return _over(out, floor_z, config)
+
+
+def _over(targets: np.ndarray, floor_z: float, config: GraspConfig) -> np.ndarray:
+    """(2, 3) targets no lower than ``raised_low_m`` over a raised object's surface (NaN
+    kept); as they are for an object on the floor (``floor_z`` 0)."""
+    if floor_z > 0.0:
+        targets = targets.copy()
+        targets[:, 2] = np.where(np.isnan(targets[:, 2]), np.nan,
+                                 np.maximum(targets[:, 2], floor_z + config.raised_low_m))
+    return targets
 
 
 def _hand_over_floor(wrist_rot: np.ndarray, forearm: np.ndarray, wrist_z: np.ndarray,
@@ -278,8 +304,10 @@ def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray 
     bones = np.asarray(motion.skeleton.offsets if offsets is None else offsets, np.float64)
     arms = [(joints[-1, shoulder], float(np.linalg.norm(bones[elbow]) + np.linalg.norm(bones[wrist])))
             for shoulder, elbow, wrist in ARMS]
+    # an object on a table: the table's top is the hands' floor
+    floor_z = float(np.asarray(vertices)[:, 2].min()) if is_raised(vertices) else 0.0
     targets = wrist_targets(joints[-1, [a[2] for a in ARMS]], points, config, normals, arms,
-                            inside=object_query(vertices, faces).contains)
+                            inside=object_query(vertices, faces).contains, floor_z=floor_z)
     if np.isnan(targets).all():
         return motion
     frames = motion.num_frames
@@ -309,7 +337,7 @@ def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray 
         world_rot[f, elbow] = r_lower @ world_rot[f, elbow]
         # the hand keeps its orientation, unless that would put it through the floor
         hand = HAND_SHARE * (np.linalg.norm(bones[elbow]) + np.linalg.norm(bones[wrist]))
-        world_rot[f, wrist] = _hand_over_floor(world_rot[f, wrist], bones[wrist], goal[:, 2], hand,
+        world_rot[f, wrist] = _hand_over_floor(world_rot[f, wrist], bones[wrist], goal[:, 2] - floor_z, hand,
                                                config.hand_clear_m) @ world_rot[f, wrist]
     local = motion.rotation_matrices()
     new_local = local_from_world(world_rot)

@@ -273,3 +273,31 @@ def test_a_wrist_inside_the_object_is_moved_out_through_its_nearest_face():
     assert abs(float(query.signed_distance(got[:1])[0]) - GraspConfig().gap_m) < 0.01
     assert got[0, 0] < -0.2                                         # out through the left face
     assert np.isnan(got[1]).all()                                   # the right stays: on the box already
+
+
+def test_wrists_by_a_raised_box_bottom_edge_go_up_its_sides_and_on_the_floor_they_stay():
+    """A box on a table: wrists reaching for its bottom edge at the table's top end
+    ``raised_low_m`` over the top, on the box's sides; the same wrists by the same box on
+    the floor keep their height (the floor rule: never moved down, ``low_m``)."""
+    motion = reaching()
+    w = wrists(motion)[-1]
+    cfg = GraspConfig()
+    for raised in (True, False):
+        # a 40 x 30 x 25 cm box between the wrists, its bottom 2 cm under them
+        bottom = float(w[:, 2].mean()) - 0.02
+        box = trimesh.creation.box(extents=(abs(w[1, 0] - w[0, 0]) - 0.06, 0.3, 0.25))
+        box.apply_translation([float(w[:, 0].mean()), float(w[:, 1].mean()), bottom + 0.125])
+        if not raised:   # the same box with the whole scene moved down onto the floor
+            lift = motion.root_translation.copy()
+            lift[:, 2] -= bottom
+            scene_motion = Motion(motion.rotations, lift, motion.skeleton, motion.fps)
+            box.apply_translation([0.0, 0.0, -bottom])
+        else:
+            scene_motion = motion
+        out = wrists(finish_grasp(scene_motion, box.vertices, box.faces))[-1]
+        base = float(box.vertices[:, 2].min())
+        if raised:
+            assert base > 0.35 and np.all(out[:, 2] >= base + cfg.raised_low_m - 1e-9)
+            assert np.all(np.abs(np.abs(out[:, 0] - float(w[:, 0].mean())) - (abs(w[1, 0] - w[0, 0]) / 2 - 0.03)) < 0.04)
+        else:
+            assert np.all(out[:, 2] < base + cfg.raised_low_m - 0.01)   # not lifted: the floor rule
