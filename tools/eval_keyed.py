@@ -35,7 +35,8 @@ Columns (per action; means over the motions unless said):
             object; stools and near-square boxes and tables have none to score)
   table     lift from a table (``--raise``, raised dataset scenes): % of motions whose body
             never goes more than 2 cm into the table's top (a generic table, ``table_boxes``),
-            % whose final wrists are both over its top, the final pelvis height (5/50/95)
+            % whose final wrists are both over its top, the final pelvis height and the back's
+            lean from the vertical (pelvis to neck, degrees; 5/50/95)
   floating  % of motions with both soles more than 5 cm over the floor in some frame of the
             walk (before the last second and before the pelvis first drops 10 cm under
             its start: walking keeps a foot down; a body lifted onto a tall seat too early
@@ -110,7 +111,7 @@ def _foot_vertex_sets(body):
 def _read_frames(bpy, rig, body, first, last):
     """(F, V, 3) evaluated body vertices and {bone: (F, 3)} heads, world."""
     scene = bpy.context.scene
-    verts, heads = [], {b: [] for b in ("pelvis", "right_foot", "left_foot", "left_wrist", "right_wrist")}
+    verts, heads = [], {b: [] for b in ("pelvis", "right_foot", "left_foot", "left_wrist", "right_wrist", "neck")}
     for f in range(first, last + 1):
         scene.frame_set(f)
         dg = bpy.context.evaluated_depsgraph_get()
@@ -214,8 +215,10 @@ def _on_a_table(verts, heads, vertices):
         depth = max(depth, float(-inside.min()))
     top = float(hi[2])
     wrists = np.array([heads["left_wrist"][-1], heads["right_wrist"][-1]])
+    back = heads["neck"][-1] - heads["pelvis"][-1]
     return {"table_depth_m": depth, "wrists_over_top": bool((wrists[:, 2] > top + 0.02).all()),
-            "pelvis_last_m": float(heads["pelvis"][-1, 2])}
+            "pelvis_last_m": float(heads["pelvis"][-1, 2]),
+            "lean_deg": float(np.degrees(np.arctan2(np.linalg.norm(back[:2]), back[2])))}
 
 
 def _generalisation_scenes(action, count, seed, start_state, offsets):
@@ -400,6 +403,7 @@ def summarize(rows):
         s["pct_wrists_over_top"] = 100.0 * float(np.mean([r["wrists_over_top"] for r in tables]))
         s["pelvis_last_cm"] = [round(100 * float(np.percentile([r["pelvis_last_m"] for r in tables], q)), 1)
                                for q in (5, 50, 95)]
+        s["lean_deg"] = [round(float(np.percentile([r["lean_deg"] for r in tables], q)), 1) for q in (5, 50, 95)]
     seats = [r["pelvis_over_seat_m"] for r in rows if "pelvis_over_seat_m" in r]
     if seats:
         s["pelvis_over_seat_cm"] = [round(100 * float(np.percentile(seats, q)), 1) for q in (5, 50, 95)]
@@ -526,7 +530,7 @@ def main(argv=None) -> int:
                   f"{s.get('pelvis_over_seat_cm', '-')} {s['pct_below_1cm']:5.1f} {s.get('pct_both_hands', '-')} "
                   f"{s['pct_floating']:5.1f}"
                   + (f"  table<=2cm {s['pct_table_2cm']:.1f} wrists_over_top {s['pct_wrists_over_top']:.1f} "
-                     f"pelvis_cm {s['pelvis_last_cm']}" if "pct_table_2cm" in s else ""))
+                     f"pelvis_cm {s['pelvis_last_cm']} lean_deg {s['lean_deg']}" if "pct_table_2cm" in s else ""))
     if args.json:
         args.json.write_text(json.dumps(report, indent=1))
     import os

@@ -17,8 +17,9 @@ hands, pushed down with their orientation kept, had their fingers through the fl
 held above, 6-7 cm off its top, they missed it: generalisation lifts, 2026-12-24).
 
 An object standing on a table or shelf (its lowest point over the floor: ``scene.is_raised``)
-has that surface for its floor: no wrist ends lower than ``raised_low_m`` over it and the
-hands are kept ``hand_clear_m`` over it (the shipped floor-lift model, asked for a box on
+has that surface for its floor: its bottom face and its sides' lowest ``raised_low_m`` are
+not held, no wrist ends lower than that over the surface, and the hands are kept
+``hand_clear_m`` over it (the shipped floor-lift model, asked for a box on
 a table, stooped and reached for its bottom edge at the table's top: the wrists ended under
 the top in 22 of 22 held-out raised scenes, 2026-12-24).
 
@@ -161,8 +162,8 @@ def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = 
     keyed: the right wrist went for the backrest's side, 5.7 cm past what the arm reaches
     from where the body stands, and stopped there), the nearest point where it can reach
     none within ``reach_m``. ``inside``: the object's inside test for moved grips
-    (``_opposite_pair``). ``floor_z``: the surface a raised object stands on (0: the floor);
-    a wrist on such an object lower than ``raised_low_m`` over it is moved up."""
+    (``_opposite_pair``). ``floor_z``: the surface a raised object stands on (0: the floor):
+    no target lower than ``raised_low_m`` over it."""
     tree = scipy.spatial.cKDTree(points)
     dist, idx = tree.query(wrists)
     # barely opposite hands are regripped too: on a library stool the nearest points'
@@ -182,13 +183,12 @@ def wrist_targets(wrists: np.ndarray, points: np.ndarray, config: GraspConfig = 
             out_dir = points[idx[k]] - wrists[k]
             out[k] = points[idx[k]] + config.gap_m * out_dir / max(float(np.linalg.norm(out_dir)), 1e-12)
             continue
-        if floor_z > 0.0 and dist[k] <= config.gap_m and wrists[k, 2] < floor_z + config.raised_low_m:
-            # on the object but down at the table's top (by a raised box's bottom edge)
-            out[k] = wrists[k] + [0.0, 0.0, floor_z + config.raised_low_m - wrists[k, 2]]
-            continue
         if not config.gap_m < dist[k] <= config.reach_m:
             continue
-        out[k] = _target(wrists[k], points[idx[k]][None], config, floor_z=floor_z)[0]
+        # on a raised object backed off along the face's normal: a wrist under its bottom
+        # edge (the table's top) must not be pulled up into it
+        along = normals[idx[k]][None] if floor_z > 0.0 and normals is not None else None
+        out[k] = _target(wrists[k], points[idx[k]][None], config, along, floor_z)[0]
         if arms is not None and not _within_reach(out[k][None], arms[k])[0]:
             near = np.flatnonzero(np.linalg.norm(points - wrists[k], axis=-1) <= config.reach_m)
             t = _target(wrists[k], points[near], config, floor_z=floor_z)
@@ -304,8 +304,13 @@ def finish_grasp(motion: Motion, vertices: np.ndarray | None, faces: np.ndarray 
     bones = np.asarray(motion.skeleton.offsets if offsets is None else offsets, np.float64)
     arms = [(joints[-1, shoulder], float(np.linalg.norm(bones[elbow]) + np.linalg.norm(bones[wrist])))
             for shoulder, elbow, wrist in ARMS]
-    # an object on a table: the table's top is the hands' floor
+    # an object on a table: the table's top is the hands' floor; its bottom face, resting
+    # on the table, and its sides' lowest centimetres cannot be held
     floor_z = float(np.asarray(vertices)[:, 2].min()) if is_raised(vertices) else 0.0
+    if floor_z > 0.0:
+        holdable = (points[:, 2] >= floor_z + config.raised_low_m) & (normals[:, 2] > -0.5)
+        if holdable.any():
+            points, normals = points[holdable], normals[holdable]
     targets = wrist_targets(joints[-1, [a[2] for a in ARMS]], points, config, normals, arms,
                             inside=object_query(vertices, faces).contains, floor_z=floor_z)
     if np.isnan(targets).all():

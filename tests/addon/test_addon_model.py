@@ -47,6 +47,28 @@ def test_real_generator_keys_the_character(real_generator, action, kind):
     assert np.linalg.norm(end["pelvis"][:2] - np.array([0.0, 1.5])) < 1.0
 
 
+def test_real_generator_lifts_a_box_from_a_table(real_generator):
+    """A box standing 75 cm up (on a table, not modelled; the lift_raised weights): the
+    lift ends with both wrists over the table's top at the box, the character's feet on
+    the floor."""
+    fresh_scene()
+    bpy.ops.nifty.add_character()
+    rig = bpy.context.object
+    box, _ = add_chair((0.0, 1.6, 0.75), math.pi, kind="box")
+    s = bpy.context.scene.nifty
+    s.target, s.character, s.object_front = box, rig, "POS_Y"
+    assert bpy.ops.nifty.generate_lift() == {"FINISHED"}
+    first, last = (int(x) for x in rig.animation_data.action.frame_range)
+    start, end = world_heads(rig, first), world_heads(rig, last)
+    assert -0.01 < min(start[b][2] for b in FEET) < 0.06
+    assert all(0.0 < end[b][2] < 0.12 for b in ("left_ankle", "right_ankle"))   # standing on the floor
+    lo = min((box.matrix_world @ v.co).z for v in box.data.vertices)
+    assert lo == pytest.approx(0.75, abs=1e-4)
+    for wrist in ("left_wrist", "right_wrist"):
+        assert end[wrist][2] > lo + 0.02                       # over the table's top, not reaching under it
+        assert np.linalg.norm(end[wrist][:2] - np.array([0.0, 1.6])) < 0.5
+
+
 def test_real_generator_follows_the_duration(real_generator):
     """The real model makes 150 frames at 30 fps; Duration 7 s keys 210 frames ending in
     the same pose as the 5 s Action of the same seed."""
