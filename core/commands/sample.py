@@ -35,7 +35,7 @@ def _configure(p: argparse.ArgumentParser) -> None:
                                       float_in, int_in)
 
     p.add_argument("--action", choices=("sit", "lift"), required=True)
-    p.add_argument("--mesh", type=Path, required=True, help="object mesh (.obj/.ply/.stl/.glb/...), metres, Z up (glTF: Y up, turned to Z up), standing on the floor (z = 0)")
+    p.add_argument("--mesh", type=Path, required=True, help="object mesh (.obj/.ply/.stl/.glb/...), metres, Z up (glTF: Y up, turned to Z up), standing on the floor (z = 0); for --action lift also on a table or shelf 0.35-1.0 m up (then the lift_raised weights, unless --weights)")
     p.add_argument("--samples", type=int_in(1, MAX_SAMPLES), default=10, help=f"candidates, 1..{MAX_SAMPLES}")
     p.add_argument("--seed", type=int_in(0, MAX_SEED), default=0)
     p.add_argument("--steps", type=int_in(1, MAX_STEPS), default=None,

@@ -174,3 +174,14 @@ def test_a_raised_objects_frame_stands_on_the_floor_under_it(box):
         np.testing.assert_allclose(pts_r[..., 2] - 0.8, pts_f[..., 2], atol=1e-5)    # the same points, 0.8 m up
         np.testing.assert_allclose(pts_r[..., :2], pts_f[..., :2], atol=1e-5)
         np.testing.assert_allclose(raised.conditions.object_pose, floor.conditions.object_pose, atol=1e-5)
+
+
+def test_a_lift_from_a_table_runs_on_the_lift_raised_weights_and_a_floor_lift_on_the_lift_ones(box):
+    from core.generate.models import RAISED_LIFT, WEIGHTS_DIR, load_models, request_weights_dir
+
+    assert request_weights_dir("lift", None, raised=True) == str(WEIGHTS_DIR / RAISED_LIFT)
+    assert request_weights_dir("lift", None, raised=False) is None            # the action's own: lift/
+    assert request_weights_dir("sit", None, raised=True) is None
+    assert request_weights_dir("lift", "/my/weights", raised=True) == "/my/weights"   # a named folder wins
+    raised = load_models("lift", request_weights_dir("lift", None, True))           # hash-checked
+    assert raised.denoiser is not load_models("lift").denoiser
