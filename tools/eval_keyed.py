@@ -265,6 +265,7 @@ def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None, refused=None,
     """The scenes keyed and scored (one row each); a scene the add-on refuses is appended
     to ``refused`` instead."""
     from core.errors import InputError
+    from core.generate import is_raised
     from core.generate.feet import finish_feet  # noqa: F401  (the add-on's Clean Up Feet)
     from core.objects.front import front_is_right
     from nifty_blender import job as job_mod
@@ -309,7 +310,7 @@ def run_scenes(bpy, action, scenes, fps, cleanup, log, kinds=None, refused=None,
         row["front_right"] = (front_is_right(scene.kind, scene.vertices, job.result.world_from_objects[job.result.best][:2, 1])
                               if scene.source.startswith("library:") or scene.source.startswith("generalisation")
                               else None)
-        if action == "lift" and float(np.asarray(scene.vertices)[:, 2].min()) > 0.02:
+        if action == "lift" and is_raised(scene.vertices):
             row.update(_on_a_table(verts, heads, scene.vertices))
         if action == "lift":
             row["both_hands"] = _both_hands(heads, scene.vertices, scene.faces)

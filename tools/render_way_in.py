@@ -47,7 +47,7 @@ def main(argv=None) -> int:
     from render_demo import _camera, _scene, render_frames, write_png
 
     from core.factory.evaluation.scenes import scenes_from_dataset, scenes_from_library
-    from core.generate import load_models
+    from core.generate import is_raised, load_models
     from core.skeleton import Skeleton
     from nifty_blender import job as job_mod
 
@@ -76,7 +76,7 @@ def main(argv=None) -> int:
         obj = ek._mesh_object(bpy, test.kind, test.vertices, test.faces)
         obj.color = (0.85, 0.45, 0.3, 1.0)
         v = np.asarray(test.vertices)
-        if v[:, 2].min() > 0.02:   # a raised object: the table it stands on, as eval_keyed scores it
+        if is_raised(v):   # a raised object: the table it stands on, as eval_keyed scores it
             from core.factory.anchors.objects import union_of_boxes
 
             tv, tf = union_of_boxes(ek.table_boxes(v))

@@ -85,7 +85,7 @@ def generate_interaction_steps(
     variants (another field, other settings) of the same weights."""
     check_request(request)  # before loading anything: the settings' ranges, the action
     models = models or load_models(request.action, request_weights_dir(
-        request.action, request.weights_dir, is_raised(np.asarray(request.vertices, dtype=np.float64))))
+        request.action, request.weights_dir, is_raised(request.vertices)))
     scene = prepare_scene(request, models)
     settings = models.settings.overridden_by(request)
     guidance = models.guidance(settings)

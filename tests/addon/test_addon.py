@@ -17,7 +17,8 @@ import sys
 import numpy as np
 import pytest
 from test_addon_helpers import (MIXAMO_NAMES, REPO, RIGIFY_NAMES, add_chair, bpy_exit_guard,  # noqa: F401
-                                build_rig, bpy, fresh_scene, rest_joints_for, scene_dump, world_heads)
+                                build_rig, bpy, character_facing, fresh_scene, rest_joints_for, scene_dump,
+                                world_heads)
 
 SHARED_CMU = REPO.parent / "shared" / "mocap" / "cmu"
 needs_mocap = pytest.mark.skipif(not SHARED_CMU.is_dir(), reason="../shared/mocap/cmu is not present")
@@ -143,12 +144,7 @@ def test_generate_sit_onto_other_rigs(kind):
 
 @needs_mocap
 def test_generate_lift_onto_box():
-    fresh_scene()
-    bpy.ops.nifty.add_character()
-    rig = bpy.context.object
-    box, _ = add_chair((0.0, 1.4, 0.0), math.pi, kind="box")
-    s = bpy.context.scene.nifty
-    s.target, s.character, s.object_front = box, rig, "POS_Y"
+    rig, _ = character_facing("box", (0.0, 1.4, 0.0))
     assert bpy.ops.nifty.generate_lift() == {"FINISHED"}
     action = rig.animation_data.action
     assert action.name == "NIFTY Lift Box"

@@ -248,6 +248,18 @@ def add_chair(location=(0.0, 1.5, 0.0), yaw=0.0, kind="chair"):
     return obj, item
 
 
+def character_facing(kind: str, location, yaw: float = math.pi):
+    """A fresh scene's NIFTY character and a library object (``add_chair``) set as the
+    panel's target and character, its front (local +Y) the object's front: (rig, object)."""
+    fresh_scene()
+    bpy.ops.nifty.add_character()
+    rig = bpy.context.object
+    obj, _ = add_chair(location, yaw, kind=kind)
+    s = bpy.context.scene.nifty
+    s.target, s.character, s.object_front = obj, rig, "POS_Y"
+    return rig, obj
+
+
 def world_heads(obj, frame) -> dict:
     bpy.context.scene.frame_set(int(frame))
     w = np.array(obj.matrix_world)

@@ -9,7 +9,8 @@ import math
 import numpy as np
 import pytest
 import test_addon_helpers
-from test_addon_helpers import REPO, add_chair, bpy, bpy_exit_guard, fresh_scene, world_heads  # noqa: F401
+from test_addon_helpers import (REPO, add_chair, bpy, bpy_exit_guard, character_facing, fresh_scene,  # noqa: F401
+                                world_heads)
 
 FEET = ("left_ankle", "right_ankle", "left_foot", "right_foot")
 pytestmark = pytest.mark.skipif(
@@ -27,12 +28,8 @@ def real_generator():
 
 @pytest.mark.parametrize("action,kind", [("sit", "chair"), ("lift", "box")])
 def test_real_generator_keys_the_character(real_generator, action, kind):
-    fresh_scene()
-    bpy.ops.nifty.add_character()
-    rig = bpy.context.object
-    obj, item = add_chair((0.0, 1.5, 0.0), math.pi, kind=kind)
-    s = bpy.context.scene.nifty
-    s.target, s.character, s.object_front, s.candidates = obj, rig, "POS_Y", 4
+    rig, obj = character_facing(kind, (0.0, 1.5, 0.0))
+    bpy.context.scene.nifty.candidates = 4
     op = bpy.ops.nifty.generate_sit if action == "sit" else bpy.ops.nifty.generate_lift
     assert op() == {"FINISHED"}
     from nifty_blender import runtime
@@ -51,12 +48,7 @@ def test_real_generator_lifts_a_box_from_a_table(real_generator):
     """A box standing 75 cm up (on a table, not modelled; the lift_raised weights): the
     lift ends with both wrists over the table's top at the box, the character's feet on
     the floor."""
-    fresh_scene()
-    bpy.ops.nifty.add_character()
-    rig = bpy.context.object
-    box, _ = add_chair((0.0, 1.6, 0.75), math.pi, kind="box")
-    s = bpy.context.scene.nifty
-    s.target, s.character, s.object_front = box, rig, "POS_Y"
+    rig, box = character_facing("box", (0.0, 1.6, 0.75))
     assert bpy.ops.nifty.generate_lift() == {"FINISHED"}
     first, last = (int(x) for x in rig.animation_data.action.frame_range)
     start, end = world_heads(rig, first), world_heads(rig, last)
