@@ -65,24 +65,22 @@ def quat_from_matrix(matrix: torch.Tensor) -> torch.Tensor:
     """
     m = matrix
     m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
-    # 4*w^2, 4*x^2, 4*y^2, 4*z^2
-    squares = torch.stack(
-        [1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], dim=-1
+    # the ten numbers the four candidates are made of, each computed once: 4*w^2, 4*x^2,
+    # 4*y^2, 4*z^2, then the three differences and the three sums of the off-diagonals
+    parts = torch.stack(
+        [1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22,
+         m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1],
+         m[..., 1, 0] + m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0], m[..., 2, 1] + m[..., 1, 2]], dim=-1
     )
-    candidates = torch.stack(
-        [
-            torch.stack([squares[..., 0], m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], -1),
-            torch.stack([m[..., 2, 1] - m[..., 1, 2], squares[..., 1], m[..., 1, 0] + m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0]], -1),
-            torch.stack([m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] + m[..., 0, 1], squares[..., 2], m[..., 2, 1] + m[..., 1, 2]], -1),
-            torch.stack([m[..., 1, 0] - m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0], m[..., 2, 1] + m[..., 1, 2], squares[..., 3]], -1),
-        ],
-        dim=-2,
-    )  # (..., 4 candidates, 4 components), each proportional to q
-    best = squares.argmax(dim=-1)
-    index = best[..., None, None].expand(best.shape + (1, 4))
-    q = torch.gather(candidates, -2, index).squeeze(-2)
+    # the candidate of the largest square, each proportional to q (Shepperd's four)
+    best = parts[..., :4].argmax(dim=-1)
+    q = torch.gather(parts, -1, _SHEPPERD.to(best.device)[best])
     q = q / q.norm(dim=-1, keepdim=True).clamp_min(1e-12)
     return torch.where(q[..., :1] < 0, -q, q)
+
+
+#: row i: where candidate i's (w, x, y, z) lie in ``quat_from_matrix``'s ten parts
+_SHEPPERD = torch.tensor([[0, 4, 5, 6], [4, 1, 7, 8], [5, 7, 2, 9], [6, 8, 9, 3]])
 
 
 @_numpy_in_numpy_out

@@ -139,16 +139,21 @@ def forward_kinematics(
     dtype = local_rotations.dtype
     if not torch.is_tensor(offsets):
         offsets = torch.from_numpy(np.array(offsets, dtype=np.float64))
-    offsets = offsets.to(dtype).expand(local_rotations.shape[:-3] + (NUM_JOINTS, 3))
-    # one level of the tree at a time (its joints are contiguous, their parents all on
-    # the level above): 7 batched steps instead of 21 per-joint ones, the same products
+    offsets = offsets.to(dtype)
+    # the world rotations one level of the tree at a time (its joints are contiguous,
+    # their parents all on the level above): 7 batched steps instead of 21 per-joint ones
     world_rot = [local_rotations[..., :1, :, :]]
-    positions = [root_translation.to(dtype)[..., None, :]]
     for (a, b), parents in _LEVELS:
-        parent_rot = _take(world_rot[-1], parents, -3)
-        world_rot.append(parent_rot @ local_rotations[..., a:b, :, :])
-        positions.append(_take(positions[-1], parents, -2) + (parent_rot @ offsets[..., a:b, :, None])[..., 0])
-    return torch.cat(positions, dim=-2), torch.cat(world_rot, dim=-3)
+        world_rot.append(_take(world_rot[-1], parents, -3) @ local_rotations[..., a:b, :, :])
+    world = torch.cat(world_rot, dim=-3)
+    # then every bone's step at once, its parent's world rotation times its offset, and
+    # each joint the root plus the steps down to it (one product with the 0/1 matrix of
+    # each joint's bones): the same sums as level by level, in a fifth of the operations
+    steps = (world.index_select(-3, _PARENT_INDEX) @ offsets[..., 1:, :, None])[..., 0]   # (..., 21, 3)
+    batch = steps.shape[:-2]
+    down = (steps.transpose(-1, -2).reshape(-1, NUM_JOINTS - 1) @ _BONES_TO.to(dtype).T).reshape(batch + (3, NUM_JOINTS))
+    positions = root_translation.to(dtype)[..., None, :] + down.transpose(-1, -2)
+    return positions, world
 
 
 def _take(x: torch.Tensor, where, dim: int) -> torch.Tensor:
@@ -191,6 +196,21 @@ def _tree_levels() -> tuple:
 
 
 _LEVELS = _tree_levels()
+_PARENT_INDEX = torch.tensor(PARENTS[1:])
+
+
+def _bones_to() -> torch.Tensor:
+    """(22, 21): row j is 1 at the bones (joints 1..21, by their child) from the root down to j."""
+    bones = torch.zeros(NUM_JOINTS, NUM_JOINTS - 1, dtype=torch.float64)
+    for j in range(1, NUM_JOINTS):
+        k = j
+        while k != 0:
+            bones[j, k - 1] = 1.0
+            k = PARENTS[k]
+    return bones
+
+
+_BONES_TO = _bones_to()
 
 
 _REFLECT_X = np.diag([-1.0, 1.0, 1.0])

@@ -26,14 +26,11 @@ import functools
 
 import numpy as np
 import scipy.spatial
-import torch
 
 from core.body.capsules import BodyCapsules, fit_capsules
 from core.body.template import DEFAULT_SHAPE, BodyShape, load_body_shape
-from core.motion.motion import Motion
+from core.motion.motion import Motion, kinematics_together
 from core.objects.point_cloud import sample_surface_points
-from core.rotations import matrix_from_quat
-from core.skeleton import forward_kinematics
 
 POINTS = 1000
 INNER_PERCENTILE = 10.0
@@ -128,12 +125,10 @@ def approach_depths(motions, points: np.ndarray) -> np.ndarray:
         picked = [(k, f) for k, f in picked if len(f)]
         if not picked:
             continue
-        rotations = np.concatenate([motions[k].rotations[f] for k, f in picked])
-        roots = np.concatenate([motions[k].root_translation[f] for k, f in picked])
+        # the candidates' joints are posed once for the whole ranking (``kinematics_together``)
+        kinematics_together([motions[k] for k, _ in picked])
+        joints = np.concatenate([motions[k].joints()[f] for k, f in picked])
         owner = np.concatenate([np.full(len(f), k) for k, f in picked])
-        joints, _ = forward_kinematics(torch.from_numpy(matrix_from_quat(rotations)), torch.from_numpy(roots),
-                                       skeleton.offsets)
-        joints = joints.numpy()
         # only frames whose joints come within the thickest capsule of the object's box
         capsules = inner_capsules(load_body_shape(DEFAULT_SHAPE, skeleton))   # cached per skeleton
         margin = float(capsules.radii.max())

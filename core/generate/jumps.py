@@ -19,7 +19,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from core.motion.motion import Motion
+from core.motion.motion import Motion, kinematics_together
 
 REFERENCE_FPS = 30.0
 
@@ -44,19 +44,8 @@ def jump_penalty(motions: Sequence[Motion], weight: float, limit_m_s: float) -> 
 
 
 def fastest_moves(motions: Sequence[Motion]) -> list[float]:
-    """:func:`fastest_move` of each motion; one batched forward kinematics where the
-    motions share a skeleton, a frame count and a rate (the generation's candidates)."""
+    """:func:`fastest_move` of each motion; the motions' forward kinematics in one batch
+    (``kinematics_together``: kept for the ranking's other parts and the finishing)."""
     motions = list(motions)
-    same = motions and all(m.num_frames == motions[0].num_frames and m.fps == motions[0].fps
-                           and np.array_equal(m.skeleton.offsets, motions[0].skeleton.offsets) for m in motions)
-    if not same or motions[0].num_frames < 2:
-        return [fastest_move(m) for m in motions]
-    import torch
-
-    from core.skeleton import forward_kinematics
-
-    rot = torch.from_numpy(np.stack([m.rotation_matrices() for m in motions]))
-    root = torch.from_numpy(np.stack([np.asarray(m.root_translation, np.float64) for m in motions]))
-    joints, _ = forward_kinematics(rot, root, torch.from_numpy(np.array(motions[0].skeleton.offsets, np.float64)))
-    step = torch.linalg.norm(joints[:, 1:] - joints[:, :-1], dim=-1).mean(-1)   # (B, F-1)
-    return [float(v) * motions[0].fps / REFERENCE_FPS for v in step.amax(-1)]
+    kinematics_together(motions)
+    return [fastest_move(m) for m in motions]

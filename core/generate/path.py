@@ -97,8 +97,8 @@ def generate_interaction_steps(
     # smoothed in time before anything looks at them (smooth.py: the patches' stutter; a
     # jump the sampler left is then seen by the ranking as the in-between poses it becomes)
     smoothing = SmoothingConfig(sigma_s=settings.smooth_s)
-    motions = smooth_motions((scene.world_from_person.apply_motion(m)
-                              for m in motions_from_states(result.states, scene.skeleton)), smoothing)
+    motions = smooth_motions(motions_from_states(result.states, scene.skeleton,
+                                                 frame_from_person=scene.world_from_person.matrix()), smoothing)
     # ranked by the approach too: a candidate that walks through the object loses (collision.py)
     # and by their fastest moment: a candidate that jumps loses (jumps.py); a lift by its
     # hands: both on the object, from opposite sides (hands.py)

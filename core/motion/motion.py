@@ -105,8 +105,34 @@ class Motion:
         """(F, 22, 3) float64 world joint positions."""
         return self.forward_kinematics()[0]
 
+    def _keep_kinematics(self, matrices: np.ndarray, positions: np.ndarray, world_rotations: np.ndarray) -> None:
+        # what ``_matrices`` and ``forward_kinematics`` would compute (``kinematics_together``)
+        self._kept.setdefault("matrices", matrices)
+        self._kept.setdefault("kinematics", (positions, world_rotations))
+
     def slice(self, start: int, stop: int) -> "Motion":
         return Motion(self.rotations[start:stop], self.root_translation[start:stop], self.skeleton, self.fps)
+
+
+def kinematics_together(motions) -> None:
+    """Each motion's rotation matrices and forward kinematics, computed in one batch per
+    skeleton and kept by the motion: what its ``rotation_matrices`` and
+    ``forward_kinematics`` give (every frame is computed alone either way). The
+    generation path's candidates are read by the ranking's parts and the finishing; one
+    batch instead of one pass per candidate and part."""
+    groups: dict[bytes, list[Motion]] = {}
+    for m in motions:
+        if "kinematics" not in m._kept:
+            groups.setdefault(np.asarray(m.skeleton.offsets).tobytes(), []).append(m)
+    for members in groups.values():
+        matrices = matrix_from_quat(np.concatenate([m.rotations for m in members]))
+        root = np.concatenate([m.root_translation for m in members])
+        pos, rot = forward_kinematics(torch.from_numpy(matrices), torch.from_numpy(root), members[0].skeleton.offsets)
+        pos, rot = pos.numpy(), rot.numpy()
+        ends = np.cumsum([m.num_frames for m in members])
+        for m, b in zip(members, ends):
+            a = b - m.num_frames
+            m._keep_kinematics(matrices[a:b], pos[a:b], rot[a:b])
 
 
 def save_motion_npz(path: str | os.PathLike, motion: Motion, **extra: np.ndarray) -> None:

@@ -138,16 +138,22 @@ def reconcile_root_rotation(rotations: torch.Tensor, state: torch.Tensor, offset
     raw = state[..., LAYOUT.rotations.start:LAYOUT.rotations.start + 6]
     shorter = torch.minimum(raw[..., :3].norm(dim=-1), raw[..., 3:].norm(dim=-1))[..., None]
     collapsed = ((ROOT_HEALTHY - shorter) / (ROOT_HEALTHY - ROOT_COLLAPSED)).clamp(0.0, 1.0)
-    if not bool((collapsed > 0).any()):
+    where = collapsed[..., 0] > 0
+    if not bool(where.any()):
         return rotations
-    delta = axis_angle_from_matrix(r6.transpose(-1, -2) @ root_rotation_from_positions(state, offsets))
+    # only the collapsed frames are measured (a frame with no share keeps its rotation
+    # exactly): the Kabsch fit's SVD was most of a recovery's time
+    kept = offsets.to(state.dtype)[..., None, :, :].expand(state.shape[:-1] + offsets.shape[-2:])[where]
+    r6_at = r6[where]
+    delta = axis_angle_from_matrix(r6_at.transpose(-1, -2) @ root_rotation_from_positions(state[where][:, None],
+                                                                                        kept)[:, 0])
     angle = torch.rad2deg(delta.norm(dim=-1, keepdim=True))
-    weight = collapsed * ((angle - ROOT_AGREE_DEG) / (ROOT_TRUST_DEG - ROOT_AGREE_DEG)).clamp(0.0, 1.0)
+    weight = collapsed[where] * ((angle - ROOT_AGREE_DEG) / (ROOT_TRUST_DEG - ROOT_AGREE_DEG)).clamp(0.0, 1.0)
     if not bool((weight > 0).any()):
         return rotations
-    out = rotations.clone()
-    out[..., 0, :, :] = r6 @ matrix_from_axis_angle(weight * delta)
-    return out
+    root = r6.clone()
+    root[where] = r6_at @ matrix_from_axis_angle(weight * delta)
+    return torch.cat([root[..., None, :, :], rotations[..., 1:, :, :]], dim=-3)
 
 
 def motion_from_pose_state(state: torch.Tensor, fps: float,

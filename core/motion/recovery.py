@@ -20,11 +20,23 @@ from core.rotations import quat_from_matrix
 from core.skeleton import Skeleton
 
 
-def motions_from_states(states: torch.Tensor, skeleton: Skeleton, fps: float = 30.0) -> tuple[Motion, ...]:
+def motions_from_states(states: torch.Tensor, skeleton: Skeleton, fps: float = 30.0,
+                        frame_from_person: np.ndarray | None = None) -> tuple[Motion, ...]:
     """(B, F, 336) pose states (not normalised) of one skeleton -> B motions in the
-    states' own (person canonical) frame."""
+    states' own (person canonical) frame, or moved by ``frame_from_person`` (4, 4), an
+    upright rigid transform (the scene's world from person, ``FloorTransform.matrix``):
+    the same motions ``move_motion`` gives, the whole batch in one pass (moving each
+    motion on its own was a quaternion round trip per candidate: measured 11 ms of a
+    generation's 10)."""
     rot, root = motion_from_pose_state(states.double(), fps, torch.tensor(skeleton.offsets, dtype=torch.float64))
-    return tuple(Motion.from_matrices(rot[i].numpy(), root[i].numpy(), skeleton, fps) for i in range(states.shape[0]))
+    if frame_from_person is not None:
+        m = torch.from_numpy(np.asarray(frame_from_person, dtype=np.float64))
+        rot = rot.clone()
+        rot[..., 0, :, :] = m[:3, :3] @ rot[..., 0, :, :]
+        root = root @ m[:3, :3].T + m[:3, 3]
+    quat = quat_from_matrix(rot).numpy()
+    root = root.numpy()
+    return tuple(Motion(quat[i], root[i], skeleton, fps) for i in range(states.shape[0]))
 
 
 def last_pose_from_states(states: torch.Tensor, offsets: torch.Tensor, fps: float = 30.0):

@@ -32,7 +32,7 @@ def generate_cvae(model: CondVAE, models: InteractionModels, scene: TestScene, a
     request = scene.request(action, seed, 1, front)
     prepared = prepare_scene(request, models)
     states = model.sample(prepared.conditions.index(slice(0, 1)), torch.Generator().manual_seed(seed))
-    motion = prepared.world_from_person.apply_motion(motions_from_states(states, prepared.skeleton)[0])
+    motion = motions_from_states(states, prepared.skeleton, frame_from_person=prepared.world_from_person.matrix())[0]
     if finish and request.finish_feet:
         motion = finish_motion(motion, action, request.vertices, request.faces, models.settings.settle_seat).motion
     return motion
