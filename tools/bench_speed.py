@@ -99,9 +99,12 @@ def profiled(profile: Profile):
     profile.wrap(field_model.InteractionField, "predict", "field forward")
     profile.wrap(torch.autograd, "grad", "guidance backward (field and/or FK)")
     profile.wrap(FieldGuidance, "pose", "pose forward kinematics (guidance)")
-    profile.wrap(ContactRanked, "rank", "ranking (contact penalty)")
+    profile.wrap(ContactRanked, "rank", "sampler's ranking (energy, contact)")
     profile.wrap(path, "motions_from_states", "recovery (states -> motions)")
-    profile.wrap(path, "finish_motion", "finishing (feet)")
+    profile.wrap(path, "smooth_motions", "smoothing in time")
+    profile.wrap(path, "collision_penalty", "ranking: the approach's collisions")
+    profile.wrap(path, "jump_penalty", "ranking: jumps")
+    profile.wrap(path, "finish_motion", "finishing (seat, feet, legs, hands)")
     try:
         yield profile
     finally:
