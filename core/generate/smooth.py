@@ -23,7 +23,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.ndimage
 
 from core.motion.motion import Motion
 from core.rotations import axis_angle_from_quat, quat_from_axis_angle, quat_multiply
@@ -43,9 +42,12 @@ def gaussian_filter_time(x: np.ndarray, sigma_frames: float) -> np.ndarray:
     radius = max(1, int(np.ceil(3.0 * sigma_frames)))
     k = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma_frames) ** 2)
     k /= k.sum()
-    # out[t] = sum_i k[i] x[t + i - radius], the edge values repeated past the ends
-    # ("nearest"); one pass in scipy instead of a copy per tap (measured 5x faster)
-    return scipy.ndimage.correlate1d(np.asarray(x, dtype=np.float64), k, axis=0, mode="nearest")
+    pad = [(radius, radius)] + [(0, 0)] * (x.ndim - 1)
+    padded = np.pad(np.asarray(x, dtype=np.float64), pad, mode="edge")
+    out = np.zeros(x.shape, dtype=np.float64)
+    for i, w in enumerate(k):
+        out += w * padded[i:i + len(x)]
+    return out
 
 
 def _end_weights(frames: int, ramp: int) -> tuple[np.ndarray, np.ndarray]:

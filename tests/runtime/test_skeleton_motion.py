@@ -147,6 +147,37 @@ def test_a_healthy_root_6d_is_kept_where_the_positions_disagree():
     np.testing.assert_allclose(rot[-1, 0].numpy(), turned.numpy(), atol=1e-12)
 
 
+def test_motions_posed_together_are_each_posed_as_alone():
+    """``kinematics_together`` (the generation path's candidates, one batch per skeleton)
+    keeps what each motion's own forward kinematics gives."""
+    from core.motion.motion import kinematics_together
+
+    taller = Skeleton(Skeleton.template().offsets * 1.1)
+    made = [random_motion(40, seed=1), random_motion(25, seed=2), random_motion(40, seed=3)]
+    made[1] = Motion(made[1].rotations, made[1].root_translation, taller, made[1].fps)
+    alone = [Motion(m.rotations, m.root_translation, m.skeleton, m.fps) for m in made]
+    kinematics_together(made)
+    for together, own in zip(made, alone):
+        np.testing.assert_allclose(together.rotation_matrices(), own.rotation_matrices(), rtol=0, atol=1e-15)
+        for a, b in zip(together.forward_kinematics(), own.forward_kinematics()):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
+def test_states_recovered_into_a_frame_are_the_recovered_motions_moved():
+    from core.motion.canonical import FloorTransform
+    from core.motion.recovery import motions_from_states, move_motion
+
+    ms = [canonicalize(random_motion(30, seed=s))[0] for s in (6, 7)]
+    states = torch.stack([pose_state_from_motion(torch.from_numpy(m.rotation_matrices()), torch.from_numpy(m.root_translation),
+                                                 m.skeleton.offsets, m.fps) for m in ms])
+    world = FloorTransform(np.radians(125.0), (2.0, -1.5)).matrix()
+    moved = motions_from_states(states, ms[0].skeleton, frame_from_person=world)
+    for got, person in zip(moved, motions_from_states(states, ms[0].skeleton)):
+        want = move_motion(person, world)
+        np.testing.assert_allclose(got.joints(), want.joints(), atol=1e-12)
+        np.testing.assert_allclose(got.rotations, want.rotations, atol=1e-12)
+
+
 def test_pose_state_batched_and_differentiable():
     ms = [canonicalize(random_motion(20, seed=s))[0] for s in range(3)]
     rot = torch.stack([torch.from_numpy(m.rotation_matrices()) for m in ms])
