@@ -77,12 +77,13 @@ def last_frame_gaps(states: torch.Tensor, conditions: Conditions, fps: float = 3
             members = torch.nonzero(which_body == g)[:, 0]
             body = load_body_shape(DEFAULT_SHAPE, Skeleton(offsets[i0].numpy().copy()))
             vertices, _ = skin(*body.tensors, rot[members], root[members])
-            in_object = to_object_frame(vertices, conditions.object_pose[members].double())
-            for row, i in enumerate(members.tolist()):
-                key = int(which_points[i])
+            in_object = to_object_frame(vertices, conditions.object_pose[members].double()).numpy()
+            keys = which_points[members].numpy()
+            for key in np.unique(keys).tolist():
                 if key not in trees:
                     trees[key] = scipy.spatial.cKDTree(conditions.object_points[int(first_points[key])].double().numpy())
-                gaps[i] = nearest_gap(trees[key], in_object[row].numpy())
+                rows = np.flatnonzero(keys == key)
+                gaps[members.numpy()[rows]] = nearest_gaps(trees[key], in_object[rows])
     return gaps
 
 
@@ -92,13 +93,24 @@ def nearest_gap(tree: scipy.spatial.cKDTree, points: np.ndarray, stride: int = 1
     box grown by b is farther than b from every tree point, so only the points inside it
     are queried, and only within b (the tree prunes every branch farther away); the
     minimum is unchanged."""
-    bound = float(tree.query(points[::stride], k=1)[0].min())
-    reach = np.nextafter(bound, np.inf)
-    inside = np.all((points >= tree.mins - reach) & (points <= tree.maxes + reach), axis=1)
-    if not inside.any():
-        return bound
-    near = tree.query(points[inside], k=1, distance_upper_bound=reach)[0]
-    return float(min(near.min(), bound))
+    return float(nearest_gaps(tree, np.asarray(points)[None], stride)[0])
+
+
+def nearest_gaps(tree: scipy.spatial.cKDTree, bodies: np.ndarray, stride: int = 16) -> np.ndarray:
+    """(N, V, 3) point sets -> (N,) ``nearest_gap`` of each, the same numbers, in two
+    queries for all of them instead of two each: the second is bounded by the largest of
+    the bounds, and a point farther than its own set's bound b cannot lower that set's
+    minimum below b."""
+    n = len(bodies)
+    bound = tree.query(bodies[:, ::stride].reshape(-1, 3), k=1)[0].reshape(n, -1).min(1)
+    reach = np.nextafter(bound, np.inf)[:, None, None]
+    inside = np.all((bodies >= tree.mins - reach) & (bodies <= tree.maxes + reach), axis=-1)   # (N, V)
+    out = bound.copy()
+    rows, cols = np.nonzero(inside)
+    if len(rows):
+        near = tree.query(bodies[rows, cols], k=1, distance_upper_bound=float(reach.max()))[0]
+        np.minimum.at(out, rows, near)
+    return out
 
 
 def contact_penalty(gaps: np.ndarray, config: ContactConfig) -> np.ndarray:

@@ -20,7 +20,7 @@ from core import threads
 from core.diffusion.conditions import distinct_rows
 from core.field.model import NearestAnchorField
 from core.guidance import FieldGuidance, GuidanceConfig
-from core.guidance.contact import nearest_gap
+from core.guidance.contact import nearest_gap, nearest_gaps
 from core.guidance.step import descend_x0
 
 REPO = Path(__file__).resolve().parents[2]
@@ -105,6 +105,18 @@ def test_nearest_gap_is_the_exact_minimum():
         want = scipy.spatial.distance.cdist(body, points).min()
         assert nearest_gap(tree, body) == pytest.approx(want, abs=1e-12)
         assert nearest_gap(tree, body) == tree.query(body, k=1)[0].min()
+
+
+def test_nearest_gaps_of_several_bodies_are_each_ones_exact_minimum():
+    """One query for all: a far body's large bound must not change a near one's gap."""
+    rng = np.random.default_rng(1)
+    points = rng.uniform(-1, 1, (500, 3))
+    tree = scipy.spatial.cKDTree(points)
+    bodies = np.stack([rng.normal(size=(800, 3)) * 0.3 + shift for shift in (0.0, 0.8, 4.0, 1.5)])
+    got = nearest_gaps(tree, bodies)
+    want = [scipy.spatial.distance.cdist(b, points).min() for b in bodies]
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    assert list(got) == [tree.query(b, k=1)[0].min() for b in bodies]
 
 
 def test_reference_settings_are_the_papers_protocol():
