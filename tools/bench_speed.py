@@ -11,7 +11,8 @@ library scenes ``python -m core eval`` uses, front auto) plus reading the best m
 steps, gradient through the denoiser; ~50 s a scene) on the first scene only, and the
 ratio. ``--profile`` prints where the time goes per configuration (the path's parts,
 timed by wrapping them: scene, denoiser forward, field forward, autograd backward, the
-pose's forward kinematics in the surrogate, ranking, recovery, finishing). ``--set``
+pose's forward kinematics in the surrogate, the sampler's ranking, recovery, smoothing,
+the approach's collisions, jumps, finishing). ``--set``
 adds a configuration: ``--set fewer=steps=4,guidance_iterations=2``.
 
 It prints the machine's load (``os.getloadavg``) before and after: on a shared machine
