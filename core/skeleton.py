@@ -148,7 +148,8 @@ def forward_kinematics(
     world = torch.cat(world_rot, dim=-3)
     # then every bone's step at once, its parent's world rotation times its offset, and
     # each joint the root plus the steps down to it (one product with the 0/1 matrix of
-    # each joint's bones): the same sums as level by level, in a fifth of the operations
+    # each joint's bones): the sums of level by level, to rounding, in fewer operations
+    # (measured 25-30% faster for the guidance's single poses, forward and backward)
     steps = (world.index_select(-3, _PARENT_INDEX) @ offsets[..., 1:, :, None])[..., 0]   # (..., 21, 3)
     batch = steps.shape[:-2]
     down = (steps.transpose(-1, -2).reshape(-1, NUM_JOINTS - 1) @ _BONES_TO.to(dtype).T).reshape(batch + (3, NUM_JOINTS))

@@ -26,8 +26,8 @@ def motions_from_states(states: torch.Tensor, skeleton: Skeleton, fps: float = 3
     states' own (person canonical) frame, or moved by ``frame_from_person`` (4, 4), an
     upright rigid transform (the scene's world from person, ``FloorTransform.matrix``):
     the same motions ``move_motion`` gives, the whole batch in one pass (moving each
-    motion on its own was a quaternion round trip per candidate: measured 11 ms of a
-    generation's 10)."""
+    candidate on its own was a quaternion round trip each: measured 11 ms of a
+    generation)."""
     rot, root = motion_from_pose_state(states.double(), fps, torch.tensor(skeleton.offsets, dtype=torch.float64))
     if frame_from_person is not None:
         m = torch.from_numpy(np.asarray(frame_from_person, dtype=np.float64))
