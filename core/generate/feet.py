@@ -109,16 +109,25 @@ class SolePoints:
 
     feet: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
-def sole_points(skeleton: Skeleton) -> SolePoints:
+def sole_points(skeleton: Skeleton, band_m: float = SOLE_BAND_M) -> SolePoints:
     """The sole vertices of the default body fitted to ``skeleton`` (the body is cached
-    per skeleton by ``load_body_shape``)."""
+    per skeleton by ``load_body_shape``): each foot's vertices within ``band_m`` of its
+    lowest at rest; ``band_m`` = inf: the whole foot (``whole_feet``)."""
     body = load_body_shape(DEFAULT_SHAPE, skeleton)
     feet = []
     for _, _, ankle, toe in LEGS:
         rest, weights, rest_joints = body.part((ankle, toe), FOOT_WEIGHT)
-        sole = rest[:, 2] <= rest[:, 2].min() + SOLE_BAND_M
+        sole = rest[:, 2] <= rest[:, 2].min() + band_m
         feet.append((rest[sole], weights[sole], rest_joints))
     return SolePoints(tuple(feet))
+
+
+def whole_feet(skeleton: Skeleton) -> SolePoints:
+    """Every vertex of each foot: what must stay over the floor. A foot pitched at its
+    touch-down puts its heel's back under the sole's plane (measured on a library table
+    sit, keyed: an ankle vertex 3.7 cm up at rest 1.9 cm under the floor while the soles
+    were on it)."""
+    return sole_points(skeleton, np.inf)
 
 def sole_depth(skeleton: Skeleton) -> float:
     """How far (m) the default body's soles lie below its lowest foot joint at rest (the
@@ -391,10 +400,12 @@ def _lift_swing(shift: np.ndarray, soles: np.ndarray, xy: np.ndarray, lift_off: 
 
 
 def foot_shifts(toes: np.ndarray, soles: np.ndarray, contacts: np.ndarray, fps: float,
-                config: FootContactConfig = FootContactConfig()) -> np.ndarray:
+                config: FootContactConfig = FootContactConfig(), lowest: np.ndarray | None = None) -> np.ndarray:
     """(F, 2, 3) how far each foot must move (see the module docstring, step 3).
 
-    toes: (F, 2, 3) toe joints; soles: (F, 2) sole heights; contacts: (F, 2) planted."""
+    toes: (F, 2, 3) toe joints; soles: (F, 2) sole heights; contacts: (F, 2) planted;
+    lowest: (F, 2) each whole foot's lowest point (``whole_feet``; default the soles):
+    no foot ends under the floor."""
     frames = toes.shape[0]
     shifts = np.zeros((frames, 2, 3))
     fade = int(round(config.fade_s * fps))
@@ -414,8 +425,9 @@ def foot_shifts(toes: np.ndarray, soles: np.ndarray, contacts: np.ndarray, fps: 
         for (_, b, before), (a, _, after) in zip(held, held[1:]):
             _lift_swing(shifts[b:a, k], soles[b:a, k], xy[b:a], xy[b - 1] + before[-1, :2], xy[a] + after[0, :2], fps, config)
     _one_sole_low(shifts, soles, contacts, config.both_swing_height, toes[..., :2])
-    for k in range(2):  # no sole below the floor, planted or not
-        shifts[:, k, 2] = np.maximum(shifts[:, k, 2], -soles[:, k])
+    floor = soles if lowest is None else lowest
+    for k in range(2):  # no sole, nor any of the foot, below the floor, planted or not
+        shifts[:, k, 2] = np.maximum(shifts[:, k, 2], -floor[:, k])
     return shifts
 
 
@@ -520,6 +532,8 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
     root = motion.root_translation.copy()
     soles = sole_points(motion.skeleton)
     before = sole_heights(local, root, soles)
+    feet = whole_feet(motion.skeleton)
+    feet_before = sole_heights(local, root, feet)
     frames = motion.num_frames
     if frames < 3:
         return FinishedFeet(motion, np.zeros((frames, 2), dtype=bool), before, before)
@@ -528,7 +542,7 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
                          for k, (_, _, _, toe) in enumerate(LEGS)], axis=1)
     toes = [leg[3] for leg in LEGS]
     contacts = gait_contacts(contacts, before, joints[:, toes, :2], fps, config)
-    lifted = before
+    lifted, feet_lifted = before, feet_before
     # nothing above the feet under the floor either (a hand reaching under a low box):
     # the body rises by that much, the legs then keep the planted feet down
     under = np.maximum(0.0, UPPER_CLEARANCE_M - upper_body_low(local, root, motion.skeleton, joints))
@@ -539,14 +553,14 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
         lift = np.asarray(pelvis_lift, dtype=np.float64)
         root[:, 2] += lift
         joints[:, :, 2] += lift[:, None]
-        lifted = before + lift[:, None]
+        lifted, feet_lifted = before + lift[:, None], feet_before + lift[:, None]
     toe_path = joints[:, [leg[3] for leg in LEGS]]
     if toe_offsets is not None:
         # the feet follow the moved toes: held where they lead, the offsets carried outside the holds
         moved = np.concatenate([np.asarray(toe_offsets, np.float64), np.zeros((frames, 2, 1))], axis=-1)
-        shifts = moved + foot_shifts(toe_path + moved, lifted, contacts, fps, config)
+        shifts = moved + foot_shifts(toe_path + moved, lifted, contacts, fps, config, feet_lifted)
     else:
-        shifts = foot_shifts(toe_path, lifted, contacts, fps, config)
+        shifts = foot_shifts(toe_path, lifted, contacts, fps, config, feet_lifted)
     changed = False
     for k, (hip, knee, ankle, _) in enumerate(LEGS):
         f = np.flatnonzero(np.any(np.abs(shifts[:, k]) > 1e-9, axis=-1))
@@ -566,7 +580,7 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
     after = sole_heights(local, root, soles)
     # what IK could not do (a leg stretched straight; a knee the IK bent through the
     # floor): move the pelvis by the rest
-    below = np.maximum(0.0, np.maximum(-after.min(1), -upper_body_low(local, root, motion.skeleton)))
+    below = np.maximum(0.0, np.maximum(-sole_heights(local, root, feet).min(1), -upper_body_low(local, root, motion.skeleton)))
     if below.max() > 1e-3:
         root[:, 2] += _smooth_max(below, max(1, int(round(config.fade_s * fps))) | 1)
         after = sole_heights(local, root, soles)

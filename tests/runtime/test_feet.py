@@ -223,6 +223,34 @@ def test_nothing_above_the_legs_goes_under_the_floor():
     assert out.soles_after.min() > -0.001
 
 
+def test_no_part_of_a_foot_ends_under_the_floor():
+    """A generated foot can turn far over for a few frames (a library table sit, keyed: the
+    right foot 153 degrees round near its touch-down): its soles are then not its lowest
+    points, and the whole foot is kept over the floor, not only the soles."""
+    from core.generate.feet import sole_heights, sole_points, whole_feet
+    from core.rotations import quat_from_axis_angle
+    from core.skeleton import JOINT_INDEX, NUM_JOINTS, Skeleton
+
+    skeleton = Skeleton.template()
+    frames = 60
+    rotations = np.zeros((frames, NUM_JOINTS, 4))
+    rotations[..., 0] = 1.0
+    rotations[20:25, JOINT_INDEX["right_ankle"]] = quat_from_axis_angle(np.array([0.882, -2.763, 0.05]))  # 166 deg
+    root = np.zeros((frames, 3))
+    root[:, 1] = np.linspace(0.0, 0.3, frames)
+    root[:, 2] = skeleton.pelvis_height()
+    turned = Motion(rotations, root, skeleton)
+    feet = sole_heights(turned.rotation_matrices(), root, whole_feet(skeleton))
+    root[20:25, 2] -= feet[20:25, 1] + 0.02                       # the turned foot 2 cm under the floor
+    motion = Motion(rotations, root, skeleton)
+    soles = sole_heights(motion.rotation_matrices(), root, sole_points(skeleton))
+    feet = sole_heights(motion.rotation_matrices(), root, whole_feet(skeleton))
+    assert np.allclose(feet[20:25, 1], -0.02) and soles[20:25, 1].min() > 0.01   # its soles over the floor
+    out = finish_feet(motion).motion
+    after = sole_heights(out.rotation_matrices(), out.root_translation, whole_feet(skeleton))
+    assert after.min() > -0.001
+
+
 def test_a_shuffling_swing_foot_is_lifted_between_its_steps():
     """Between two planted spans the swing foot clears the floor (the generated walk
     shuffles): the sole reaches the configured clearance mid-swing, planted spans stay on
