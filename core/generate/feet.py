@@ -46,6 +46,7 @@ LEGS = tuple(tuple(JOINT_INDEX[f"{side}_{j}"] for j in ("hip", "knee", "ankle", 
              for side in ("left", "right"))
 KNEE_FORWARD = np.array([0.0, 1.0, 0.0])  # our T-pose faces +Y: a knee bends that way
 SOLE_BAND_M = 0.015      # rest vertices this close to the foot's lowest are its sole
+TURNED_DEG = 30.0        # a foot turned more than this from upright may have a lowest point off its sole
 UPPER_STRIDE = 2         # every 2nd vertex of the body above the feet checked against the floor
 # ... in the frames where a joint other than the feet's is this low: the hand reaches
 # ~20 cm past the wrist joint (no finger joints), so a wrist 16-25 cm up can put the
@@ -123,11 +124,29 @@ def sole_points(skeleton: Skeleton, band_m: float = SOLE_BAND_M) -> SolePoints:
 
 
 def whole_feet(skeleton: Skeleton) -> SolePoints:
-    """Every vertex of each foot: what must stay over the floor. A foot pitched at its
-    touch-down puts its heel's back under the sole's plane (measured on a library table
-    sit, keyed: an ankle vertex 3.7 cm up at rest 1.9 cm under the floor while the soles
-    were on it)."""
+    """Every vertex of each foot: what must stay over the floor. A foot the model turned
+    far over puts its heel's back under the sole's plane (measured on a library table
+    sit, keyed: the right foot 153 degrees round for five frames, an ankle vertex 3.7 cm
+    up at rest 1.9 cm under the floor while the soles were on it)."""
     return sole_points(skeleton, np.inf)
+
+
+def feet_lowest(local_rotations: np.ndarray, root: np.ndarray, soles: np.ndarray, world_rot: np.ndarray,
+                feet: SolePoints) -> np.ndarray:
+    """(F, 2) each whole foot's lowest point (``feet``: ``whole_feet``), given its soles'
+    (F, 2) heights and the (F, 22, 3, 3) world rotations: the whole foot is skinned only
+    in the frames where its ankle or toe is turned more than ``TURNED_DEG`` from upright;
+    elsewhere a sole vertex is the lowest (measured over 20,000 random turns of the
+    default foot: none within 40 degrees of upright had any other vertex lower)."""
+    out = np.array(soles, dtype=np.float64)
+    for k, (_, _, ankle, toe) in enumerate(LEGS):
+        up = np.minimum(world_rot[:, ankle, 2, 2], world_rot[:, toe, 2, 2])   # cos of the larger turn
+        turned = np.flatnonzero(up < np.cos(np.radians(TURNED_DEG)))
+        if len(turned):
+            rest, weights, rest_joints = feet.feet[k]
+            vertices, _ = skin(rest, weights, rest_joints, local_rotations[turned], root[turned])
+            out[turned, k] = np.minimum(out[turned, k], vertices[..., 2].amin(-1).numpy())
+    return out
 
 def sole_depth(skeleton: Skeleton) -> float:
     """How far (m) the default body's soles lie below its lowest foot joint at rest (the
@@ -532,12 +551,12 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
     root = motion.root_translation.copy()
     soles = sole_points(motion.skeleton)
     before = sole_heights(local, root, soles)
-    feet = whole_feet(motion.skeleton)
-    feet_before = sole_heights(local, root, feet)
     frames = motion.num_frames
     if frames < 3:
         return FinishedFeet(motion, np.zeros((frames, 2), dtype=bool), before, before)
     joints, world_rot = motion.forward_kinematics()
+    feet = whole_feet(motion.skeleton)
+    feet_before = feet_lowest(local, root, before, world_rot, feet)
     contacts = np.stack([planted_mask(before[:, k], horizontal_speed(joints[:, toe], fps), fps, config)
                          for k, (_, _, _, toe) in enumerate(LEGS)], axis=1)
     toes = [leg[3] for leg in LEGS]
@@ -580,7 +599,9 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
     after = sole_heights(local, root, soles)
     # what IK could not do (a leg stretched straight; a knee the IK bent through the
     # floor): move the pelvis by the rest
-    below = np.maximum(0.0, np.maximum(-sole_heights(local, root, feet).min(1), -upper_body_low(local, root, motion.skeleton)))
+    # (the feet's world rotations are the IK's: the ankles keep theirs, so do the toes)
+    below = np.maximum(0.0, np.maximum(-feet_lowest(local, root, after, world_rot, feet).min(1),
+                                       -upper_body_low(local, root, motion.skeleton)))
     if below.max() > 1e-3:
         root[:, 2] += _smooth_max(below, max(1, int(round(config.fade_s * fps))) | 1)
         after = sole_heights(local, root, soles)
