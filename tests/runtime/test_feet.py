@@ -251,6 +251,34 @@ def test_no_part_of_a_foot_ends_under_the_floor():
     assert after.min() > -0.001
 
 
+def test_a_foot_turned_less_than_the_threshold_has_a_sole_vertex_lowest():
+    """``feet_lowest`` skins the whole foot only where it is turned over ``TURNED_DEG``:
+    within that, on random turns of the default foot, the lowest vertex is a sole's, so
+    it gives every whole foot's lowest point."""
+    from core.generate.feet import TURNED_DEG, feet_lowest, sole_heights, sole_points, whole_feet
+    from core.rotations import matrix_from_quat, quat_from_axis_angle
+    from core.skeleton import JOINT_INDEX, NUM_JOINTS, Skeleton, forward_kinematics
+
+    skeleton = Skeleton.template()
+    rng = np.random.default_rng(0)
+    n = 3000
+    axis = rng.normal(size=(n, 3))
+    turns = axis / np.linalg.norm(axis, axis=1, keepdims=True) * np.radians(rng.uniform(0, 180, n))[:, None]
+    rotations = np.zeros((n, NUM_JOINTS, 4))
+    rotations[..., 0] = 1.0
+    rotations[:, JOINT_INDEX["right_ankle"]] = quat_from_axis_angle(turns)
+    local = matrix_from_quat(rotations)
+    root = np.zeros((n, 3))
+    root[:, 2] = skeleton.pelvis_height()
+    world = forward_kinematics(torch.from_numpy(local), torch.from_numpy(root), skeleton.offsets)[1].numpy()
+    soles = sole_heights(local, root, sole_points(skeleton))
+    whole = sole_heights(local, root, whole_feet(skeleton))
+    near_upright = np.degrees(np.linalg.norm(turns, axis=1)) <= TURNED_DEG   # (a turn of at most this tilts no more)
+    assert near_upright.sum() > 300 and np.allclose(whole[near_upright], soles[near_upright], atol=1e-12)
+    assert (soles - whole).max() > 0.03                            # far turns do put another vertex lowest
+    np.testing.assert_allclose(feet_lowest(local, root, soles, world, whole_feet(skeleton)), whole, atol=1e-12)
+
+
 def test_a_shuffling_swing_foot_is_lifted_between_its_steps():
     """Between two planted spans the swing foot clears the floor (the generated walk
     shuffles): the sole reaches the configured clearance mid-swing, planted spans stay on
