@@ -132,17 +132,19 @@ def whole_feet(skeleton: Skeleton) -> SolePoints:
 
 
 def feet_lowest(local_rotations: np.ndarray, root: np.ndarray, soles: np.ndarray, world_rot: np.ndarray,
-                feet: SolePoints) -> np.ndarray:
-    """(F, 2) each whole foot's lowest point (``feet``: ``whole_feet``), given its soles'
-    (F, 2) heights and the (F, 22, 3, 3) world rotations: the whole foot is skinned only
-    in the frames where its ankle or toe is turned more than ``TURNED_DEG`` from upright;
+                skeleton: Skeleton) -> np.ndarray:
+    """(F, 2) each whole foot's lowest point (``whole_feet``), given its soles' (F, 2)
+    heights and the (F, 22, 3, 3) world rotations: the whole foot is skinned only in the
+    frames where its ankle or toe is turned more than ``TURNED_DEG`` from upright;
     elsewhere a sole vertex is the lowest (measured over 20,000 random turns of the
     default foot: none within 40 degrees of upright had any other vertex lower)."""
     out = np.array(soles, dtype=np.float64)
+    feet = None
     for k, (_, _, ankle, toe) in enumerate(LEGS):
         up = np.minimum(world_rot[:, ankle, 2, 2], world_rot[:, toe, 2, 2])   # cos of the larger turn
         turned = np.flatnonzero(up < np.cos(np.radians(TURNED_DEG)))
         if len(turned):
+            feet = feet or whole_feet(skeleton)
             rest, weights, rest_joints = feet.feet[k]
             vertices, _ = skin(rest, weights, rest_joints, local_rotations[turned], root[turned])
             out[turned, k] = np.minimum(out[turned, k], vertices[..., 2].amin(-1).numpy())
@@ -555,8 +557,7 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
     if frames < 3:
         return FinishedFeet(motion, np.zeros((frames, 2), dtype=bool), before, before)
     joints, world_rot = motion.forward_kinematics()
-    feet = whole_feet(motion.skeleton)
-    feet_before = feet_lowest(local, root, before, world_rot, feet)
+    feet_before = feet_lowest(local, root, before, world_rot, motion.skeleton)
     contacts = np.stack([planted_mask(before[:, k], horizontal_speed(joints[:, toe], fps), fps, config)
                          for k, (_, _, _, toe) in enumerate(LEGS)], axis=1)
     toes = [leg[3] for leg in LEGS]
@@ -600,7 +601,7 @@ def finish_feet(motion: Motion, config: FootContactConfig = FootContactConfig(),
     # what IK could not do (a leg stretched straight; a knee the IK bent through the
     # floor): move the pelvis by the rest
     # (the feet's world rotations are the IK's: the ankles keep theirs, so do the toes)
-    below = np.maximum(0.0, np.maximum(-feet_lowest(local, root, after, world_rot, feet).min(1),
+    below = np.maximum(0.0, np.maximum(-feet_lowest(local, root, after, world_rot, motion.skeleton).min(1),
                                        -upper_body_low(local, root, motion.skeleton)))
     if below.max() > 1e-3:
         root[:, 2] += _smooth_max(below, max(1, int(round(config.fade_s * fps))) | 1)

@@ -65,7 +65,7 @@ def last_frame_gaps(states: torch.Tensor, conditions: Conditions, fps: float = 3
     the skeleton: the root rotation reconciled), the body is the default template fitted
     to each candidate's skeleton (``conditions.offsets``). Candidates that share a
     skeleton are skinned in one batch, and share one point tree per distinct object;
-    each gap is exact (``nearest_gap``)."""
+    each gap is exact (``nearest_gaps``: all the candidates of one object together)."""
     with torch.no_grad():
         offsets = conditions.offsets.double()
         rot, root = last_pose_from_states(states, offsets, fps)

@@ -276,7 +276,7 @@ def test_a_foot_turned_less_than_the_threshold_has_a_sole_vertex_lowest():
     near_upright = np.degrees(np.linalg.norm(turns, axis=1)) <= TURNED_DEG   # (a turn of at most this tilts no more)
     assert near_upright.sum() > 300 and np.allclose(whole[near_upright], soles[near_upright], atol=1e-12)
     assert (soles - whole).max() > 0.03                            # far turns do put another vertex lowest
-    np.testing.assert_allclose(feet_lowest(local, root, soles, world, whole_feet(skeleton)), whole, atol=1e-12)
+    np.testing.assert_allclose(feet_lowest(local, root, soles, world, skeleton), whole, atol=1e-12)
 
 
 def test_a_shuffling_swing_foot_is_lifted_between_its_steps():
