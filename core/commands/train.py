@@ -24,8 +24,9 @@ def add_parser(sub) -> None:
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("component", choices=("denoiser", "field", "cvae"),
-                   help="cvae: the Cond. VAE baseline (core.factory.baselines; --d-model/--layers/--patch apply)")
+    p.add_argument("component", choices=("denoiser", "field", "cvae", "distill"),
+                   help="cvae: the Cond. VAE baseline (core.factory.baselines; --d-model/--layers/--patch apply); "
+                        "distill: a denoiser taking half the teacher's steps (--teacher)")
     p.add_argument("--action", choices=("sit", "lift"), required=True)
     p.add_argument("--data", default="standin", help="dataset folder of shard-*.npz, or 'standin' (CMU stand-in)")
     p.add_argument("--out", type=Path, required=True, help="run folder (checkpoint, weights)")
@@ -61,6 +62,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
                    help="field: the frame it reads the pose in (default the object's canonical frame, the paper's)")
     p.add_argument("--local", action="store_true",
                    help="field: each pose point also sees the vector to its nearest object point")
+    p.add_argument("--teacher", type=Path, default=None,
+                   help="distill: the weights folder whose denoiser and defaults.json steps are the teacher")
     p.add_argument("--latent", type=int, default=64, help="cvae: latent size")
     p.add_argument("--kl-weight", type=float, default=1e-3, help="cvae: weight of the KL term")
     p.add_argument("--name", default=None, help="weights name (default: denoiser / field / field_<kind>)")
@@ -103,6 +106,8 @@ def _train(args: argparse.Namespace) -> int:
         print(f"{len(shard)} {args.action} motions from {args.data}", file=sys.stderr)
     if args.component == "cvae":
         return _train_cvae(args, shard, dist_info)
+    if args.component == "distill":
+        return _distill(args, shard, dist_info)
     if args.component == "denoiser":
         from core.diffusion.denoiser import DenoiserConfig
         from core.factory.training.denoiser_training import train_denoiser
@@ -168,4 +173,32 @@ def _train_cvae(args: argparse.Namespace, shard, dist_info) -> int:
     if dist_info.is_main:
         for folder in filter(None, (args.out, args.weights_dir)):
             save_cvae(folder, model, args.name or "cvae")
+    return 0
+
+
+def _distill(args: argparse.Namespace, shard, dist_info) -> int:
+    """The teacher folder's denoiser distilled to half its plan's steps, saved as
+    ``denoiser_distilled`` with the student's timesteps (its sampling plan)."""
+    from core.diffusion.schedule import SamplingPlan
+    from core.diffusion.weights import load_denoiser, load_schedule, save_distilled_denoiser
+    from core.errors import InputError
+    from core.factory.training.distillation import DistillConfig, distill_denoiser
+    from core.factory.training.loop import TrainConfig
+    from core.generate.settings import GenerationSettings
+
+    if args.teacher is None:
+        raise InputError("distilling needs --teacher (a weights folder with denoiser.pt and defaults.json)")
+    teacher, schedule = load_denoiser(args.teacher), load_schedule(args.teacher)
+    steps = GenerationSettings.read(args.teacher).steps
+    config = DistillConfig(
+        SamplingPlan.ddim(schedule, steps=steps).timesteps,
+        TrainConfig(steps=args.steps, batch_size=args.batch, lr=args.lr or 2e-5, seed=args.seed,
+                    checkpoint_every=args.checkpoint_every, threads=args.threads, device=args.device))
+    if dist_info.is_main:
+        print(f"teacher {args.teacher}: steps {config.teacher_timesteps} -> student {config.student_timesteps}",
+              file=sys.stderr)
+    student, _ = distill_denoiser(shard, teacher, schedule, config, args.out, dist_info=dist_info)
+    if dist_info.is_main:
+        for folder in filter(None, (args.out, args.weights_dir)):
+            save_distilled_denoiser(folder, student, schedule, config, args.teacher, args.name or "denoiser_distilled")
     return 0

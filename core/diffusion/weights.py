@@ -24,6 +24,19 @@ def save_denoiser(directory: str | os.PathLike, model: Denoiser, schedule: Noise
     return save_component(directory, name, model, "denoiser", model.config, extra={"schedule": asdict(schedule)})
 
 
+def save_distilled_denoiser(directory: str | os.PathLike, model: Denoiser, schedule: NoiseSchedule, config,
+                            teacher_folder: str | os.PathLike, name: str = "denoiser_distilled"):
+    """Write a distilled denoiser with the timesteps it was distilled for (its sampling
+    plan: it is only trained at those) and the teacher it copies (its hash and plan)."""
+    from core.weights_store import sha256_file
+
+    teacher = {"sha256": sha256_file(os.path.join(teacher_folder, "denoiser.pt")),
+               "timesteps": list(config.teacher_timesteps)}
+    return save_component(directory, name, model, "denoiser", model.config,
+                          extra={"schedule": asdict(schedule), "timesteps": list(config.student_timesteps),
+                                 "distilled_from": teacher, "distill": asdict(config.train)})
+
+
 def load_denoiser(directory: str | os.PathLike, name: str = "denoiser") -> Denoiser:
     return load_module(directory, name, "denoiser", "a denoiser", lambda config: Denoiser(DenoiserConfig(**config)))
 
