@@ -41,6 +41,19 @@ def load_denoiser(directory: str | os.PathLike, name: str = "denoiser") -> Denoi
     return load_module(directory, name, "denoiser", "a denoiser", lambda config: Denoiser(DenoiserConfig(**config)))
 
 
+def load_distilled_timesteps(directory: str | os.PathLike, name: str = "denoiser_distilled") -> tuple[int, ...]:
+    """The timesteps a distilled denoiser was distilled for (descending): its sampling plan."""
+    meta = read_metadata(directory, name)
+    try:
+        ts = tuple(int(t) for t in meta["timesteps"])
+        num = int(meta["config"]["num_train_steps"])
+    except (TypeError, ValueError, KeyError) as exc:
+        raise WeightsError(f"{name} in {directory} has no readable distilled timesteps: {exc}") from exc
+    if not ts or any(a <= b for a, b in zip(ts, ts[1:])) or ts[-1] < 0 or ts[0] >= num:
+        raise WeightsError(f"{name} in {directory}: its timesteps {list(ts)} are not descending steps in 0..{num - 1}")
+    return ts
+
+
 def load_schedule(directory: str | os.PathLike, name: str = "denoiser") -> NoiseSchedule:
     """The noise schedule saved beside the denoiser ``name``."""
     meta = read_metadata(directory, name)

@@ -10,9 +10,9 @@ from pathlib import Path
 from torch import nn
 
 from core.diffusion.denoiser import Denoiser
-from core.diffusion.schedule import NoiseSchedule
+from core.diffusion.schedule import NoiseSchedule, SamplingPlan
 from core.diffusion.start_pose import StartPose, load_start_pose
-from core.diffusion.weights import load_denoiser, load_schedule
+from core.diffusion.weights import load_denoiser, load_distilled_timesteps, load_schedule
 from core.errors import InputError
 from core.field.weights import load_field
 from core.generate.settings import GenerationSettings
@@ -24,6 +24,8 @@ ACTIONS = ("sit", "lift")
 #: lift weights fine-tuned on raised boxes too; floor objects keep ``lift`` (each where its
 #: model card's per-kind table says it is better)
 RAISED_LIFT = "lift_raised"
+#: the distilled denoiser's name in a weights folder (``python -m core train distill``)
+DISTILLED = "denoiser_distilled"
 
 
 @dataclass(frozen=True)
@@ -34,6 +36,20 @@ class InteractionModels:
     settings: GenerationSettings
     schedule: NoiseSchedule = NoiseSchedule()
     anchor_field: nn.Module | None = None   # the nearest-anchor field, when settings.anchor_weight > 0
+    distilled: Denoiser | None = None       # the distilled denoiser, when settings.distilled
+    distilled_timesteps: tuple[int, ...] = ()  # ... and the timesteps it was distilled for
+
+    def sampler(self, settings: GenerationSettings | None = None) -> tuple[Denoiser, SamplingPlan]:
+        """The denoiser and the plan ``settings`` (default these weights') sample with:
+        the distilled denoiser on its own timesteps where the settings ask for it and for
+        that many steps; otherwise the reference denoiser, ancestral or on ``steps``
+        evenly spaced DDIM steps."""
+        s = settings or self.settings
+        if s.ancestral:
+            return self.denoiser, SamplingPlan.ancestral(self.schedule)
+        if s.distilled and self.distilled is not None and s.steps == len(self.distilled_timesteps):
+            return self.distilled, SamplingPlan(self.distilled_timesteps, 0.0, self.schedule)
+        return self.denoiser, SamplingPlan.ddim(self.schedule, steps=s.steps)
 
     def guidance(self, settings: GenerationSettings | None = None):
         """The guidance these weights (and ``settings``, default theirs) ask for
@@ -67,5 +83,6 @@ def load_models(action: str, weights_dir: str | None = None, field_name: str = "
     folder = weights_folder(action, weights_dir)
     settings = GenerationSettings.read(folder)
     anchor_field = load_field(folder, "field_nearest_anchor") if settings.anchor_weight > 0 else None
+    distilled = (load_denoiser(folder, DISTILLED), load_distilled_timesteps(folder, DISTILLED)) if settings.distilled else (None, ())
     return InteractionModels(load_denoiser(folder), load_field(folder, field_name), load_start_pose(folder), settings,
-                             load_schedule(folder), anchor_field)
+                             load_schedule(folder), anchor_field, *distilled)

@@ -71,10 +71,9 @@ class FinishedOnAccess(Sequence):
 
 
 def sampling_plan(settings: GenerationSettings, models: InteractionModels) -> SamplingPlan:
-    """The plan the settings ask for, on the denoiser's own noise schedule."""
-    if settings.ancestral:
-        return SamplingPlan.ancestral(models.schedule)
-    return SamplingPlan.ddim(models.schedule, steps=settings.steps)
+    """The plan the settings ask for, on the denoiser's own noise schedule
+    (``InteractionModels.sampler``: the distilled denoiser's own timesteps where it samples)."""
+    return models.sampler(settings)[1]
 
 
 def generate_interaction_steps(
@@ -90,8 +89,9 @@ def generate_interaction_steps(
     settings = models.settings.overridden_by(request)
     guidance = models.guidance(settings)
     generator = torch.Generator().manual_seed(request.seed)
+    denoiser, plan = models.sampler(settings)
     result = yield from sample_guided_steps(
-        models.denoiser, scene.conditions, sampling_plan(settings, models), guidance,
+        denoiser, scene.conditions, plan, guidance,
         ClassifierFreeGuidance(settings.cfg), request.num_samples, generator,
     )
     # smoothed in time before anything looks at them (smooth.py: the patches' stutter; a

@@ -38,6 +38,10 @@ class GenerationSettings:
     guidance_max_step: int = 1000   # guide only at training steps k <= this (the late, fine steps; 1000: every step)
     field_gradient: str = "exact"   # "exact": a field backward per guidance iteration; "offset": one field pass
                                     # per sampler step, its offset held as the target (core.guidance.config)
+    distilled: bool = False         # sample with the folder's distilled denoiser (``denoiser_distilled``,
+                                    # core.factory.training.distillation) on the timesteps it was distilled for,
+                                    # where ``steps`` is their count; any other steps (or ancestral) run the
+                                    # reference denoiser, the teacher
 
     def guidance_config(self) -> GuidanceConfig:
         return GuidanceConfig(alpha=self.guidance, gradient=self.gradient, iterations=self.guidance_iterations,
@@ -49,7 +53,7 @@ class GenerationSettings:
         ancestral steps, the gradient through the denoiser at every step, the exact field
         gradient. The comparison every faster setting is measured against."""
         return replace(base or cls(), ancestral=True, gradient="input", guidance_max_step=1000,
-                       field_gradient="exact")
+                       field_gradient="exact", distilled=False)
 
     def contact(self) -> ContactConfig:
         return ContactConfig(self.contact_weight, self.contact_tolerance)
