@@ -98,6 +98,11 @@ def read_component(directory: str | os.PathLike, name: str) -> tuple[dict, dict[
     return meta, state
 
 
+def recorded_sha256(directory: str | os.PathLike, filename: str) -> str | None:
+    """The sha256 ``hashes.json`` records for ``filename`` (None where it records none)."""
+    return _read_hashes(Path(directory)).get(filename)
+
+
 def read_metadata(directory: str | os.PathLike, name: str) -> dict:
     """NAME.json of a component (its config and extra entries), without the weights."""
     path = Path(directory) / f"{name}.json"

@@ -4,6 +4,7 @@ scenes in the same run (interleaved, medians), and where the time goes.
 
     .venv/bin/python tools/bench_speed.py [--action sit] [--scenes 5] [--repeats 3]
         [--threads auto|N] [--paper] [--profile] [--set NAME=K=V,K=V ...] [--json]
+        [--weights DIR] [--reference-steps 4]
 
 Every figure is one ``generate_interaction`` call (10 candidates, 150 frames, the
 library scenes ``python -m core eval`` uses, front auto) plus reading the best motion
@@ -13,7 +14,11 @@ ratio. ``--profile`` prints where the time goes per configuration (the path's pa
 timed by wrapping them: scene, denoiser forward, field forward, autograd backward, the
 pose's forward kinematics in the surrogate, the sampler's ranking, recovery, smoothing,
 the approach's collisions, jumps, finishing). ``--set``
-adds a configuration: ``--set fewer=steps=4,guidance_iterations=2``.
+adds a configuration: ``--set fewer=steps=4,guidance_iterations=2``. Where the weights
+sample with a distilled denoiser (``defaults.json`` ``distilled``), a row "reference
+sampler" runs the teacher on ``--reference-steps`` DDIM steps with the same settings (the
+sampler the distilled one replaced). ``--weights DIR``: a folder holding sit/ and lift/
+weights folders instead of the shipped ones.
 
 It prints the machine's load (``os.getloadavg``) before and after: on a shared machine
 say what else ran.
@@ -123,6 +128,9 @@ def main(argv=None) -> int:
     p.add_argument("--no-before", action="store_true")
     p.add_argument("--set", action="append", default=[], metavar="NAME=K=V,K=V")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--weights", type=Path, default=None, help="a folder holding sit/ and lift/ weights folders")
+    p.add_argument("--reference-steps", type=int, default=4,
+                   help="the reference sampler's DDIM steps (the teacher's), where the weights are distilled")
     args = p.parse_args(argv)
 
     load_start = os.getloadavg()
@@ -140,9 +148,11 @@ def main(argv=None) -> int:
 
     t_import = time.perf_counter() - t_import
     used = threads.apply_policy() if args.threads == "auto" else threads.apply_policy(int(args.threads))
-    models = load_models(args.action)
+    models = load_models(args.action, str(args.weights / args.action) if args.weights else None)
     shipped = models.settings
     configs = {"shipped defaults": shipped}
+    if shipped.distilled:
+        configs["reference sampler"] = replace(shipped, distilled=False, steps=args.reference_steps)
     if not args.no_before:
         configs["before issue 18"] = replace(shipped, **BEFORE)
     for spec in args.set:

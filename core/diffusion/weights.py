@@ -14,7 +14,7 @@ from dataclasses import asdict
 from core.diffusion.denoiser import Denoiser, DenoiserConfig
 from core.diffusion.schedule import NoiseSchedule
 from core.errors import WeightsError
-from core.weights_store import load_module, read_metadata, save_component
+from core.weights_store import load_module, read_metadata, recorded_sha256, save_component
 
 
 def save_denoiser(directory: str | os.PathLike, model: Denoiser, schedule: NoiseSchedule, name: str = "denoiser"):
@@ -41,9 +41,17 @@ def load_denoiser(directory: str | os.PathLike, name: str = "denoiser") -> Denoi
     return load_module(directory, name, "denoiser", "a denoiser", lambda config: Denoiser(DenoiserConfig(**config)))
 
 
-def load_distilled_timesteps(directory: str | os.PathLike, name: str = "denoiser_distilled") -> tuple[int, ...]:
-    """The timesteps a distilled denoiser was distilled for (descending): its sampling plan."""
+def load_distilled_timesteps(directory: str | os.PathLike, name: str = "denoiser_distilled",
+                             teacher: str = "denoiser") -> tuple[int, ...]:
+    """The timesteps a distilled denoiser was distilled for (descending): its sampling plan.
+    WeightsError where it was distilled from another denoiser than the folder's ``teacher``
+    (a retrained teacher needs its student distilled again)."""
     meta = read_metadata(directory, name)
+    source = (meta.get("distilled_from") or {}).get("sha256")
+    if source is not None and source != recorded_sha256(directory, f"{teacher}.pt"):
+        raise WeightsError(f"{name} in {directory} was distilled from another {teacher}.pt than the one there: "
+                           f"distil it again (python -m core train distill --teacher {directory} ...) or set "
+                           "\"distilled\": false in its defaults.json")
     try:
         ts = tuple(int(t) for t in meta["timesteps"])
         num = int(meta["config"]["num_train_steps"])

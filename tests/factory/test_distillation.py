@@ -160,6 +160,9 @@ def test_a_distilled_setting_without_its_weights_or_with_bad_timesteps_is_a_clea
     meta_path.write_text(json.dumps({k: v for k, v in meta.items() if k != "timesteps"}))
     with pytest.raises(WeightsError, match="distilled timesteps"):
         load_models("sit", str(distilled_dir))
+    meta_path.write_text(json.dumps(dict(meta, distilled_from=dict(meta["distilled_from"], sha256="0" * 64))))
+    with pytest.raises(WeightsError, match="distilled from another denoiser.pt"):
+        load_models("sit", str(distilled_dir))
     (distilled_dir / "denoiser_distilled.pt").unlink()
     with pytest.raises(WeightsError, match="no weights"):
         load_models("sit", str(distilled_dir))
