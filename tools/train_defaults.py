@@ -12,7 +12,11 @@ DATA_DIR is what ``python -m core data --out DATA_DIR`` wrote (``train/`` and ``
    sample of the training motions denoised once by the trained model), and the
    nearest-anchor ablation (the distinct last poses);
 3. ``python -m core eval`` on 100 scenes from DATA_DIR/val, written to RUN_DIR/eval.json;
-4. with ``--install``: the weights copied into core/weights/<action>/ (hashes.json
+4. with ``--distill-steps N``: the denoiser distilled to half of ``--teacher-steps`` DDIM
+   steps (``python -m core train distill``, its run in RUN_DIR/distill), saved into
+   RUN_DIR as ``denoiser_distilled`` (sampled with where ``defaults.json`` says
+   ``"distilled": true`` and ``steps`` is half the teacher's);
+5. with ``--install``: the weights copied into core/weights/<action>/ (hashes.json
    rewritten by ``save_component``).
 
 GPU: add ``--device cuda`` (and ``--batch 256``, more steps); under
@@ -49,6 +53,9 @@ def main(argv=None) -> int:
     p.add_argument("--scenes", type=int, default=100)
     p.add_argument("--skip-eval", action="store_true")
     p.add_argument("--install", action="store_true", help="copy the weights into core/weights/<action>/")
+    p.add_argument("--distill-steps", type=int, default=0,
+                   help="also distil the denoiser to half the teacher's steps, this many steps (0: not)")
+    p.add_argument("--teacher-steps", type=int, default=4, help="the teacher's DDIM steps the distillation halves")
     args = p.parse_args(argv)
     py = [sys.executable, "-m", "core"]
     common = ["--action", args.action, "--data", str(args.data / "train"), "--threads", str(args.threads),
@@ -63,6 +70,11 @@ def main(argv=None) -> int:
         subprocess.run(py + ["train", "field", *common, "--out", str(run), "--denoiser", str(run), "--kind", kind,
                              "--steps", str(steps), "--batch", "64", "--lr", str(args.field_lr),
                              *(["--local"] if args.local and kind != "nearest_anchor" else [])],
+                       check=True, cwd=REPO)
+    if args.distill_steps:
+        subprocess.run(py + ["train", "distill", *common, "--teacher", str(run), "--teacher-steps",
+                             str(args.teacher_steps), "--out", str(run / "distill"), "--weights-dir", str(run),
+                             "--steps", str(args.distill_steps), "--batch", str(args.batch), "--lr", "5e-5"],
                        check=True, cwd=REPO)
     if not args.skip_eval:
         with open(run / "eval.json", "w") as out:

@@ -4,6 +4,8 @@
     python -m core train field --action sit --data DATASET_DIR --denoiser RUN_DIR --out RUN_DIR
     torchrun --nproc_per_node 2 -m core.commands.train denoiser ...      (DDP, gloo on CPU)
 
+    python -m core train distill --action sit --data DATASET_DIR --teacher core/weights/sit --out RUN_DIR
+
 ``--data standin`` builds the CMU stand-in dataset (``core.factory.data.standin``)
 instead of reading issue 4's shards. The run folder gets ``checkpoint.pt`` (resumable:
 run the same command again), then the weights (``denoiser.pt``/``field.pt`` + config
@@ -64,6 +66,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
                    help="field: each pose point also sees the vector to its nearest object point")
     p.add_argument("--teacher", type=Path, default=None,
                    help="distill: the weights folder whose denoiser and defaults.json steps are the teacher")
+    p.add_argument("--teacher-steps", type=int, default=None,
+                   help="distill: the teacher's DDIM steps (default: its folder's defaults.json steps)")
     p.add_argument("--latent", type=int, default=64, help="cvae: latent size")
     p.add_argument("--kl-weight", type=float, default=1e-3, help="cvae: weight of the KL term")
     p.add_argument("--name", default=None, help="weights name (default: denoiser / field / field_<kind>)")
@@ -189,10 +193,10 @@ def _distill(args: argparse.Namespace, shard, dist_info) -> int:
     if args.teacher is None:
         raise InputError("distilling needs --teacher (a weights folder with denoiser.pt and defaults.json)")
     teacher, schedule = load_denoiser(args.teacher), load_schedule(args.teacher)
-    steps = GenerationSettings.read(args.teacher).steps
+    steps = args.teacher_steps or GenerationSettings.read(args.teacher).steps
     config = DistillConfig(
         SamplingPlan.ddim(schedule, steps=steps).timesteps,
-        TrainConfig(steps=args.steps, batch_size=args.batch, lr=args.lr or 2e-5, seed=args.seed,
+        TrainConfig(steps=args.steps, batch_size=args.batch, lr=args.lr or 5e-5, seed=args.seed,
                     checkpoint_every=args.checkpoint_every, threads=args.threads, device=args.device))
     if dist_info.is_main:
         print(f"teacher {args.teacher}: steps {config.teacher_timesteps} -> student {config.student_timesteps}",

@@ -48,7 +48,8 @@ def load_distilled_timesteps(directory: str | os.PathLike, name: str = "denoiser
     (a retrained teacher needs its student distilled again)."""
     meta = read_metadata(directory, name)
     source = (meta.get("distilled_from") or {}).get("sha256")
-    if source is not None and source != recorded_sha256(directory, f"{teacher}.pt"):
+    recorded = recorded_sha256(directory, f"{teacher}.pt")   # None: the folder holds the student alone
+    if source is not None and recorded is not None and source != recorded:
         raise WeightsError(f"{name} in {directory} was distilled from another {teacher}.pt than the one there: "
                            f"distil it again (python -m core train distill --teacher {directory} ...) or set "
                            "\"distilled\": false in its defaults.json")

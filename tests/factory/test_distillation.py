@@ -166,3 +166,26 @@ def test_a_distilled_setting_without_its_weights_or_with_bad_timesteps_is_a_clea
     (distilled_dir / "denoiser_distilled.pt").unlink()
     with pytest.raises(WeightsError, match="no weights"):
         load_models("sit", str(distilled_dir))
+
+
+def test_the_distill_command_writes_a_student_beside_its_teacher(distilled_dir, tmp_path):
+    from core.cli import main
+
+    data = tmp_path / "data" / "train"
+    data.mkdir(parents=True)
+    tiny_shard().save(data / "shard-00000.npz")
+    (distilled_dir / "defaults.json").write_text(json.dumps({"steps": 4}))
+    run = tmp_path / "run"
+    code = main(["train", "distill", "--action", "sit", "--data", str(data), "--teacher", str(distilled_dir),
+                 "--out", str(run), "--steps", "2", "--batch", "4", "--threads", "1", "--weights-dir",
+                 str(tmp_path / "installed")])
+    assert code == 0
+    for folder in (run, tmp_path / "installed"):
+        assert load_distilled_timesteps(folder) == (999, 333)
+        assert (folder / "hashes.json").exists()
+    report = json.loads((run / "distill_denoiser.json").read_text())
+    assert report["teacher_timesteps"] == list(TEACHER_PLAN) and report["train"]["steps"] == 2
+    # the teacher's step count can be given where its folder has no defaults.json
+    code = main(["train", "distill", "--action", "sit", "--data", str(data), "--teacher", str(distilled_dir),
+                 "--teacher-steps", "3", "--out", str(tmp_path / "run3"), "--steps", "1", "--batch", "4"])
+    assert code == 0 and load_distilled_timesteps(tmp_path / "run3") == (999, 0)

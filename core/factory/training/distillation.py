@@ -42,7 +42,7 @@ class DistillConfig:
     """teacher_timesteps: the teacher's plan, descending (the student gets every other)."""
 
     teacher_timesteps: tuple[int, ...]
-    train: TrainConfig = TrainConfig(steps=2000, batch_size=32, lr=2e-5)
+    train: TrainConfig = TrainConfig(steps=2400, batch_size=32, lr=5e-5)
 
     def __post_init__(self):
         ts = tuple(int(t) for t in self.teacher_timesteps)
