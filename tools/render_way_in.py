@@ -40,6 +40,7 @@ def main(argv=None) -> int:
     p.add_argument("--data", type=Path, default=None)
     p.add_argument("--raise", dest="raise_m", type=float, default=None)
     p.add_argument("--weights", type=Path, default=None, help="a folder holding sit/ and/or lift/ (as eval_keyed's)")
+    p.add_argument("--steps", type=int, default=None, help="the panel's Steps (default: its own)")
     args = p.parse_args(argv)
     import bpy
 
@@ -86,6 +87,8 @@ def main(argv=None) -> int:
         s = scene.nifty
         s.target, s.character, s.object_front = obj, rig, "AUTO"
         s.candidates, s.seed, s.clean_up_feet = 10, int(index), True
+        if args.steps is not None:
+            s.steps = args.steps
         job = job_mod.new_job(bpy.context, args.action, generator=job_mod.nifty_steps)
         job.run()
         job.apply(bpy.context)
