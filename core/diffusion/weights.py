@@ -63,6 +63,14 @@ def load_distilled_timesteps(directory: str | os.PathLike, name: str = "denoiser
     return ts
 
 
+def load_distilled_teacher_timesteps(directory: str | os.PathLike, name: str = "denoiser_distilled") -> tuple[int, ...]:
+    """The teacher's plan a distilled denoiser halves (empty where its file does not say)."""
+    try:
+        return tuple(int(t) for t in (read_metadata(directory, name).get("distilled_from") or {}).get("timesteps", ()))
+    except (TypeError, ValueError) as exc:
+        raise WeightsError(f"{name} in {directory}: its teacher's timesteps are unreadable: {exc}") from exc
+
+
 def load_schedule(directory: str | os.PathLike, name: str = "denoiser") -> NoiseSchedule:
     """The noise schedule saved beside the denoiser ``name``."""
     meta = read_metadata(directory, name)

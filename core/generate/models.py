@@ -12,7 +12,9 @@ from torch import nn
 from core.diffusion.denoiser import Denoiser
 from core.diffusion.schedule import NoiseSchedule, SamplingPlan
 from core.diffusion.start_pose import StartPose, load_start_pose
-from core.diffusion.weights import load_denoiser, load_distilled_timesteps, load_schedule
+from core.diffusion.stepwise import StepwiseDenoiser
+from core.diffusion.weights import (load_denoiser, load_distilled_teacher_timesteps, load_distilled_timesteps,
+                                    load_schedule)
 from core.errors import InputError
 from core.field.weights import load_field
 from core.generate.settings import GenerationSettings
@@ -38,8 +40,20 @@ class InteractionModels:
     anchor_field: nn.Module | None = None   # the nearest-anchor field, when settings.anchor_weight > 0
     distilled: Denoiser | None = None       # the distilled denoiser, when settings.distilled
     distilled_timesteps: tuple[int, ...] = ()  # ... and the timesteps it was distilled for
+    distilled_teacher_timesteps: tuple[int, ...] = ()  # ... and its teacher's plan it halves
 
-    def sampler(self, settings: GenerationSettings | None = None) -> tuple[Denoiser, SamplingPlan]:
+    def distilled_plan(self, first: int = 0) -> tuple[tuple[int, ...], nn.Module]:
+        """The timesteps and the model of the distilled plan: the distilled denoiser on all of
+        its steps (``first`` 0 or more than it has), or on its ``first`` steps and then the
+        teacher on the rest of its own plan (each student step stands for two of the teacher's)."""
+        student, teacher = self.distilled_timesteps, self.distilled_teacher_timesteps
+        if first <= 0 or first >= len(student) or len(teacher) <= 2 * first or teacher[2 * first] != student[first]:
+            return student, self.distilled
+        ts = student[:first] + teacher[2 * first:]
+        by_step = {t: 0 for t in student[:first]} | {t: 1 for t in teacher[2 * first:]}
+        return ts, StepwiseDenoiser([self.distilled, self.denoiser], by_step)
+
+    def sampler(self, settings: GenerationSettings | None = None) -> tuple[nn.Module, SamplingPlan]:
         """The denoiser and the plan ``settings`` (default these weights') sample with:
         the distilled denoiser on its own timesteps where the settings ask for it and for
         that many steps; otherwise the reference denoiser, ancestral or on ``steps``
@@ -47,8 +61,10 @@ class InteractionModels:
         s = settings or self.settings
         if s.ancestral:
             return self.denoiser, SamplingPlan.ancestral(self.schedule)
-        if s.distilled and self.distilled is not None and s.steps == len(self.distilled_timesteps):
-            return self.distilled, SamplingPlan(self.distilled_timesteps, 0.0, self.schedule)
+        if s.distilled and self.distilled is not None:
+            timesteps, model = self.distilled_plan(s.distilled_steps)
+            if s.steps == len(timesteps):
+                return model, SamplingPlan(timesteps, 0.0, self.schedule)
         return self.denoiser, SamplingPlan.ddim(self.schedule, steps=s.steps)
 
     def guidance(self, settings: GenerationSettings | None = None):
@@ -83,6 +99,7 @@ def load_models(action: str, weights_dir: str | None = None, field_name: str = "
     folder = weights_folder(action, weights_dir)
     settings = GenerationSettings.read(folder)
     anchor_field = load_field(folder, "field_nearest_anchor") if settings.anchor_weight > 0 else None
-    distilled = (load_denoiser(folder, DISTILLED), load_distilled_timesteps(folder, DISTILLED)) if settings.distilled else (None, ())
+    distilled = ((load_denoiser(folder, DISTILLED), load_distilled_timesteps(folder, DISTILLED),
+                  load_distilled_teacher_timesteps(folder, DISTILLED)) if settings.distilled else (None, (), ()))
     return InteractionModels(load_denoiser(folder), load_field(folder, field_name), load_start_pose(folder), settings,
                              load_schedule(folder), anchor_field, *distilled)

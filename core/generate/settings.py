@@ -42,6 +42,9 @@ class GenerationSettings:
                                     # core.factory.training.distillation) on the timesteps it was distilled for,
                                     # where ``steps`` is their count; any other steps (or ancestral) run the
                                     # reference denoiser, the teacher
+    distilled_steps: int = 0        # 0: the distilled denoiser takes every step of its plan; n: its first n
+                                    # steps, then the teacher the rest of its own plan (n = 1 on 999, 333 from
+                                    # 999, 666, 333, 0: the student's 999 -> 333, the teacher's 333 and 0)
 
     def guidance_config(self) -> GuidanceConfig:
         return GuidanceConfig(alpha=self.guidance, gradient=self.gradient, iterations=self.guidance_iterations,
@@ -100,7 +103,7 @@ class GenerationSettings:
                     raise WeightsError(f"{where}: {f.name} must be a finite number, got {value}")
             out[f.name] = value
         ranges = {"steps": (1, MAX_STEPS), "guidance": GUIDANCE_RANGE, "cfg": CFG_RANGE, "guidance_iterations": (0, 100),
-                  "start_distance": (0.0, 5.0), "anchor_weight": (0.0, math.inf), "contact_weight": (0.0, math.inf),
+                  "start_distance": (0.0, 5.0), "distilled_steps": (0, 1000), "anchor_weight": (0.0, math.inf), "contact_weight": (0.0, math.inf),
                   "contact_tolerance": (0.0, 1.0), "smooth_s": (0.0, 0.5),
                   "jump_weight": (0.0, math.inf), "jump_speed": (0.1, 100.0),
                   "hands_weight": (0.0, math.inf), "hands_tolerance": (0.0, 1.0)}

@@ -189,3 +189,32 @@ def test_the_distill_command_writes_a_student_beside_its_teacher(distilled_dir, 
     code = main(["train", "distill", "--action", "sit", "--data", str(data), "--teacher", str(distilled_dir),
                  "--teacher-steps", "3", "--out", str(tmp_path / "run3"), "--steps", "1", "--batch", "4"])
     assert code == 0 and load_distilled_timesteps(tmp_path / "run3") == (999, 0)
+
+
+def test_a_plan_can_start_with_the_student_and_end_with_its_teacher(distilled_dir):
+    from dataclasses import replace
+
+    from core.diffusion.sampler import sample_guided
+    from core.diffusion.stepwise import StepwiseDenoiser
+    from core.generate.models import load_models
+
+    models = load_models("sit", str(distilled_dir))
+    settings = replace(models.settings, distilled_steps=1, steps=3)
+    model, plan = models.sampler(settings)
+    assert isinstance(model, StepwiseDenoiser) and plan.timesteps == (999, 333, 0)
+    assert model.by_step == {999: 0, 333: 1, 0: 1}
+    # the stepwise sample is the student's first update, then the teacher's two, by hand
+    shard = tiny_shard()
+    cond = conditions_from_shard(shard, [0])
+    got = sample_guided(model, cond, plan, num_samples=2, generator=torch.Generator().manual_seed(3)).states
+    x = torch.randn((2, *shard.states.shape[1:]), generator=torch.Generator().manual_seed(3))
+    start = models.denoiser.normalize(cond.expand(2).start_pose)[:, None]
+    with torch.no_grad():
+        for m, t, s in ((models.distilled, 999, 333), (models.denoiser, 333, 0), (models.denoiser, 0, -1)):
+            out = m(x, torch.full((2,), t, dtype=torch.long), cond.expand(2))
+            x = plan.step(torch.cat([start, out[:, 1:]], 1), x, t, s, None)
+    torch.testing.assert_close(got, models.denoiser.denormalize(x), rtol=1e-5, atol=1e-5)
+    with pytest.raises(ValueError, match="not in this plan"):
+        model(x, torch.full((2,), 666, dtype=torch.long), cond.expand(2))
+    # a step count that is not the mixed plan's: the teacher
+    assert models.sampler(replace(settings, steps=2))[0] is models.denoiser
