@@ -65,6 +65,8 @@ class InteractionModels:
             timesteps, model = self.distilled_plan(s.distilled_steps)
             if s.steps == len(timesteps):
                 return model, SamplingPlan(timesteps, 0.0, self.schedule)
+        if s.timesteps and s.steps == len(s.timesteps):
+            return self.denoiser, SamplingPlan(tuple(s.timesteps), 0.0, self.schedule)
         return self.denoiser, SamplingPlan.ddim(self.schedule, steps=s.steps)
 
     def guidance(self, settings: GenerationSettings | None = None):

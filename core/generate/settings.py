@@ -45,6 +45,8 @@ class GenerationSettings:
     distilled_steps: int = 0        # 0: the distilled denoiser takes every step of its plan; n: its first n
                                     # steps, then the teacher the rest of its own plan (n = 1 on 999, 333 from
                                     # 999, 666, 333, 0: the student's 999 -> 333, the teacher's 333 and 0)
+    timesteps: tuple = ()           # the denoiser alone on these training steps (descending) where ``steps`` is
+                                    # their count and no distilled plan applies; () or another count: evenly spaced
 
     def guidance_config(self) -> GuidanceConfig:
         return GuidanceConfig(alpha=self.guidance, gradient=self.gradient, iterations=self.guidance_iterations,
@@ -102,6 +104,13 @@ class GenerationSettings:
                 if not math.isfinite(value):
                     raise WeightsError(f"{where}: {f.name} must be a finite number, got {value}")
             out[f.name] = value
+        try:
+            out["timesteps"] = tuple(int(t) for t in out["timesteps"])
+        except (TypeError, ValueError) as exc:
+            raise WeightsError(f"{where}: timesteps must be a list of training steps, got {out['timesteps']!r}") from exc
+        ts = out["timesteps"]
+        if any(a <= b for a, b in zip(ts, ts[1:])) or any(not 0 <= t < 1000 for t in ts):
+            raise WeightsError(f"{where}: timesteps must be descending training steps in 0..999, got {list(ts)}")
         ranges = {"steps": (1, MAX_STEPS), "guidance": GUIDANCE_RANGE, "cfg": CFG_RANGE, "guidance_iterations": (0, 100),
                   "start_distance": (0.0, 5.0), "distilled_steps": (0, 1000), "anchor_weight": (0.0, math.inf), "contact_weight": (0.0, math.inf),
                   "contact_tolerance": (0.0, 1.0), "smooth_s": (0.0, 0.5),
