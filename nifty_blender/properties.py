@@ -83,8 +83,12 @@ class NiftySceneSettings(bpy.types.PropertyGroup):
                             description="Motions sampled in parallel; the best one is applied")
     seed: IntProperty(name="Seed", default=0, min=0, update=_sampling_changed,
                       description="Same seed, same motion")
-    steps: IntProperty(name="Steps", default=4, min=1, max=1000, soft_max=100, update=_sampling_changed,
-                       description="Sampler steps: more is better quality, fewer is faster")
+    # 3 = the shipped weights' defaults.json: their distilled denoiser's jump, then its teacher's two
+    # last steps; any other count runs the teacher alone on that many (4: the sampler before it)
+    steps: IntProperty(name="Steps", default=3, min=1, max=1000, soft_max=100, update=_sampling_changed,
+                       description="Sampler steps. 3 (the default): the distilled sampler, fastest at the shipped "
+                                   "quality; any other count runs the reference denoiser alone on that many steps "
+                                   "(4 is the sampler the default replaced; fewer is faster and rougher)")
     # 1.5 = the shipped models' defaults.json, the setting their model cards measured
     guidance: FloatProperty(name="Guidance", default=1.5, min=0.0, soft_max=5.0, update=_sampling_changed,
                             description="How strongly the interaction field pulls the last pose onto the object (0: off)")

@@ -218,3 +218,19 @@ def test_a_plan_can_start_with_the_student_and_end_with_its_teacher(distilled_di
         model(x, torch.full((2,), 666, dtype=torch.long), cond.expand(2))
     # a step count that is not the mixed plan's: the teacher
     assert models.sampler(replace(settings, steps=2))[0] is models.denoiser
+
+
+def test_explicit_timesteps_run_the_denoiser_alone_on_them(distilled_dir):
+    from dataclasses import replace
+
+    from core.generate.models import load_models
+
+    (distilled_dir / "defaults.json").write_text(json.dumps({"steps": 3, "timesteps": [999, 333, 0]}))
+    models = load_models("sit", str(distilled_dir))
+    denoiser, plan = models.sampler()
+    assert denoiser is models.denoiser and plan.timesteps == (999, 333, 0) and models.distilled is None
+    assert models.sampler(replace(models.settings, steps=4))[1].timesteps == TEACHER_PLAN
+    for bad in ([333, 999], [1000, 0], ["a"]):
+        (distilled_dir / "defaults.json").write_text(json.dumps({"steps": 2, "timesteps": bad}))
+        with pytest.raises(WeightsError, match="timesteps"):
+            GenerationSettings.read(distilled_dir)

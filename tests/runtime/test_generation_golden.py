@@ -7,7 +7,13 @@ position). The scenes with a front given keep the values recorded on the code be
 the move; those with ``front="auto"`` were recorded again when auto began reading the
 front from the geometry (issue 15, ``core.objects.front``; marked in the file). The
 feet are not finished here (``finish_feet=False``): the values are the sampler's. Bit for bit on the machine that recorded them;
-the tolerance leaves room for another CPU's float rounding."""
+the tolerance leaves room for another CPU's float rounding.
+
+Since issue 18's distilled sampler became the default these scenes ask for 4 steps: the
+reference sampler (the teacher alone), which is what the defaults were when the values
+were recorded. The default path itself, the distilled plan, has its own goldens
+(``data/generation_golden_distilled.json``, recorded when it shipped; ``--record`` below
+rewrites them: ``python tests/runtime/test_generation_golden.py --record``)."""
 
 from __future__ import annotations
 
@@ -22,10 +28,13 @@ import torch
 from core.generate import GenerationRequest, generate_interaction
 from core.objects.library import kinds_for, make_object
 
-GOLDEN = json.loads((Path(__file__).parent / "data" / "generation_golden.json").read_text())
+DATA = Path(__file__).parent / "data"
+GOLDEN = json.loads((DATA / "generation_golden.json").read_text())
+DISTILLED_FILE = DATA / "generation_golden_distilled.json"
 
 
-def fixed_scenes():
+def fixed_scenes(steps: int | None = 4):
+    """(name, request) of the twelve scenes; ``steps`` None: the weights' defaults."""
     out = []
     for action in ("sit", "lift"):
         kinds = kinds_for(action)
@@ -40,15 +49,30 @@ def fixed_scenes():
                 action=action, vertices=vertices, faces=np.asarray(obj.faces), num_samples=4, seed=j,
                 start_xy=[None, (2.0, -1.5), None, (-1.0, 2.5), (3.0, 0.5), (0.0, 3.0)][j],
                 facing_deg=[None, None, 30.0, None, None, 200.0][j],
-                front=["auto", "+y", "auto", "-x", "+x", "auto"][j], finish_feet=False)
+                front=["auto", "+y", "auto", "-x", "+x", "auto"][j], finish_feet=False, steps=steps)
             out.append((f"{action}-{kind}-{j}", request))
     return out
 
 
 @pytest.mark.parametrize("name, request_", fixed_scenes(), ids=lambda v: v if isinstance(v, str) else "")
 def test_the_same_motions_as_before_the_restructuring(name, request_):
+    _check(GOLDEN[name], request_)
+
+
+@pytest.mark.parametrize("name, request_", fixed_scenes(None), ids=lambda v: v if isinstance(v, str) else "")
+def test_the_default_distilled_sampler_gives_its_recorded_motions(name, request_):
+    _check(json.loads(DISTILLED_FILE.read_text())[name], request_)
+
+
+def _values(got) -> dict:
+    return {"best": got.best, "fronts": list(got.fronts), "scores": [float(x) for x in got.scores],
+            "joint_sums": [float(m.joints().astype(np.float64).sum()) for m in got.motions],
+            "joint_abs": [float(np.abs(m.joints().astype(np.float64)).sum()) for m in got.motions],
+            "last_pelvis": [float(x) for x in got.best_motion.joints()[-1, 0]]}
+
+
+def _check(want: dict, request_) -> None:
     torch.set_num_threads(1)
-    want = GOLDEN[name]
     got = generate_interaction(request_)
     assert got.best == want["best"] and list(got.fronts) == want["fronts"]
     np.testing.assert_allclose(got.scores, want["scores"], rtol=1e-4, atol=1e-6)
@@ -57,3 +81,13 @@ def test_the_same_motions_as_before_the_restructuring(name, request_):
     np.testing.assert_allclose([np.abs(m.joints().astype(np.float64)).sum() for m in got.motions], want["joint_abs"],
                                rtol=1e-5)
     np.testing.assert_allclose(got.best_motion.joints()[-1, 0], want["last_pelvis"], atol=1e-4)
+
+
+if __name__ == "__main__":
+    import sys
+
+    if "--record" in sys.argv:
+        torch.set_num_threads(1)
+        values = {name: _values(generate_interaction(req)) for name, req in fixed_scenes(None)}
+        DISTILLED_FILE.write_text(json.dumps(values, indent=1) + "\n")
+        print(f"wrote {DISTILLED_FILE}")
