@@ -53,7 +53,7 @@ class Inputs:
     front: str
     num_samples: int
     seed: int
-    steps: int
+    steps: int | None             # None: the weights folder's own plan (the panel at DEFAULT_STEPS)
     guidance: float
     cfg: float
     duration_s: float
@@ -66,6 +66,17 @@ class Inputs:
     weights_dir: str | None = None
     character: Character | None = field(default=None, repr=False)
     clean_up_feet: bool = True
+
+
+#: the panel's Steps default: each weights folder's own plan (``defaults.json``: the
+#: distilled plan of the shipped sit and lift, 3 steps; the table lift's 4 DDIM steps)
+DEFAULT_STEPS = 3
+
+
+def panel_steps(steps) -> int | None:
+    """The request's steps for the panel's Steps: None (the weights' own plan) at its
+    default, else that many steps of the reference denoiser."""
+    return None if int(steps) == DEFAULT_STEPS else int(steps)
 
 
 def gather_inputs(context, settings, action: str, *, target=None, armature=None, prefs=None) -> Inputs:
@@ -95,7 +106,7 @@ def gather_inputs(context, settings, action: str, *, target=None, armature=None,
         action=action, target_name=target.name, armature_name=armature.name,
         vertices=vertices, faces=faces, start_xy=start_xy, facing_deg=facing,
         front=front_to_world(target, settings.object_front),
-        num_samples=int(settings.candidates), seed=int(settings.seed), steps=int(settings.steps),
+        num_samples=int(settings.candidates), seed=int(settings.seed), steps=panel_steps(settings.steps),
         guidance=float(settings.guidance), cfg=float(settings.cfg), duration_s=float(settings.duration),
         frame_start=int(context.scene.frame_current), scene_fps=scene_fps(context.scene),
         push_to_nla=bool(settings.push_to_nla), bone_lengths=char.bone_lengths,
@@ -196,7 +207,7 @@ class GenerationJob:
     def __init__(self, inputs: Inputs, generator=None):
         self.inputs = inputs
         self.done = 0
-        self.total = max(1, inputs.steps)
+        self.total = max(1, inputs.steps or DEFAULT_STEPS)  # the sampler's own count once it yields
         self.result = None
         self.cancelled = False
         self.seconds = 0.0

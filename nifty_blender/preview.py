@@ -306,7 +306,7 @@ def _coarse(job):
     """The coarse first pass of ``job`` (its inputs with PREVIEW_COARSE_STEPS steps), or
     None where the panel asks for fewer than PREVIEW_COARSE_FROM steps. The full job is
     kept on it."""
-    if job.inputs.steps < max(PREVIEW_COARSE_FROM, PREVIEW_COARSE_STEPS + 1):
+    if job.inputs.steps is None or job.inputs.steps < max(PREVIEW_COARSE_FROM, PREVIEW_COARSE_STEPS + 1):
         return None
     from dataclasses import replace
 

@@ -83,12 +83,14 @@ class NiftySceneSettings(bpy.types.PropertyGroup):
                             description="Motions sampled in parallel; the best one is applied")
     seed: IntProperty(name="Seed", default=0, min=0, update=_sampling_changed,
                       description="Same seed, same motion")
-    # 3 = the shipped weights' defaults.json: their distilled denoiser's jump, then its teacher's two
-    # last steps; any other count runs the teacher alone on that many (4: the sampler before it)
+    # 3 = the shipped sit and lift weights' defaults.json (job.DEFAULT_STEPS): at 3 every weights folder
+    # samples its own plan (the distilled one of sit and lift; a lift from a table its 4 DDIM steps);
+    # any other count runs the reference denoiser alone on that many (4: the sampler before the distilled one)
     steps: IntProperty(name="Steps", default=3, min=1, max=1000, soft_max=100, update=_sampling_changed,
-                       description="Sampler steps. 3 (the default): the distilled sampler, fastest at the shipped "
-                                   "quality; any other count runs the reference denoiser alone on that many steps "
-                                   "(4 is the sampler the default replaced; fewer is faster and rougher)")
+                       description="Sampler steps. 3 (the default): the weights' own plan, the distilled "
+                                   "sampler for sit and lift (a lift from a table: its 4 steps); any other "
+                                   "count runs the reference denoiser alone on that many steps (4 is the "
+                                   "sampler the distilled one replaced; fewer is faster and rougher)")
     # 1.5 = the shipped models' defaults.json, the setting their model cards measured
     guidance: FloatProperty(name="Guidance", default=1.5, min=0.0, soft_max=5.0, update=_sampling_changed,
                             description="How strongly the interaction field pulls the last pose onto the object (0: off)")

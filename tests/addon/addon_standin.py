@@ -90,7 +90,7 @@ def standin_steps(i):
     paths = _STANDIN_CLIPS["sit"] if i.action == "sit" else _lift_clips()
     if not paths:
         raise InputError("no stand-in clips for this action")
-    total = max(1, i.steps)
+    total = max(1, i.steps or 3)  # None: the weights' own plan (3 steps for the shipped ones)
     rng = np.random.default_rng(i.seed)
     order = rng.permutation(len(paths))
     seat_z, seat_xy = _seat_estimate(i.vertices, i.faces)

@@ -52,7 +52,7 @@ def test_generate_and_the_evaluation_give_the_same_candidates(real_generator, ac
     # the evaluation's scene for the same placement: the person's canonical frame at the
     # character's start, the object where it stands, the default start pose of its skeleton
     loaded = load_models(action)
-    models = replace(loaded, settings=replace(loaded.settings, steps=int(inputs.steps), guidance=float(inputs.guidance),
+    models = replace(loaded, settings=replace(loaded.settings, steps=int(inputs.steps or loaded.settings.steps), guidance=float(inputs.guidance),
                                               cfg=float(inputs.cfg)))
     skeleton = Skeleton.from_bone_lengths(np.asarray(inputs.bone_lengths))
     world_from_person = FloorTransform(math.radians(inputs.facing_deg), tuple(inputs.start_xy)).matrix()

@@ -80,14 +80,21 @@ def test_real_generator_follows_the_duration(real_generator):
 
 
 def test_the_panels_steps_default_is_the_weights_default():
-    """The panel's *Steps* overrides the weights' ``defaults.json`` in every Generate: a
-    change of the shipped step count must change both (this fails until it does)."""
+    """The panel's *Steps* at its default asks for each weights folder's own plan (None:
+    the shipped sit and lift sample their distilled plan, a lift from a table its 4 DDIM
+    steps); any other count overrides ``defaults.json``. A change of the shipped step
+    count must change both (this fails until it does)."""
     import json
 
+    from nifty_blender import job
     from nifty_blender.properties import NiftySceneSettings
 
     fresh_scene()   # the add-on registered: its settings' RNA holds the defaults
     panel = NiftySceneSettings.bl_rna.properties["steps"].default
+    assert panel == job.DEFAULT_STEPS
     for action in ("sit", "lift"):
         shipped = json.loads((REPO / "core" / "weights" / action / "defaults.json").read_text())["steps"]
         assert panel == shipped, (action, panel, shipped)
+    assert job.panel_steps(panel) is None and job.panel_steps(4) == 4 and job.panel_steps(2) == 2
+    raised = json.loads((REPO / "core" / "weights" / "lift_raised" / "defaults.json").read_text())
+    assert raised["steps"] == 4 and not raised.get("distilled")  # its own plan: no distilled denoiser (model card)
