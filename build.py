@@ -72,7 +72,7 @@ TORCH_VERSION = "2.13.0"
 # typing_extensions: torch imports it on start-up and Blender's Python does not have it (the
 # wheels go in with --no-deps; torch's other dependencies, sympy, networkx, jinja2, fsspec,
 # filelock, are only used by torch.compile, the hub and the like, never by the add-on).
-OTHER_REQUIREMENTS = ["trimesh==5.2.5", "scipy==1.17.1", "rtree==1.4.1", "typing_extensions==4.16.0"]
+OTHER_REQUIREMENTS = ["trimesh==5.2.5", "scipy==1.15.3", "rtree==1.4.1", "typing_extensions==4.16.0"]
 TORCH_CPU_INDEX = "https://download.pytorch.org/whl/cpu"
 PYTHON_VERSION = "3.11"  # Blender 4.2-4.5 ship Python 3.11
 
