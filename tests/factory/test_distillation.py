@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from core.diffusion.cfg import ClassifierFreeGuidance
 from core.diffusion.conditions import conditions_from_shard
 from core.diffusion.schedule import NoiseSchedule, SamplingPlan
 from core.diffusion.weights import load_distilled_timesteps, save_distilled_denoiser
@@ -234,3 +235,19 @@ def test_explicit_timesteps_run_the_denoiser_alone_on_them(distilled_dir):
         (distilled_dir / "defaults.json").write_text(json.dumps({"steps": 2, "timesteps": bad}))
         with pytest.raises(WeightsError, match="timesteps"):
             GenerationSettings.read(distilled_dir)
+
+
+def test_the_stepwise_plan_runs_with_classifier_free_guidance(distilled_dir):
+    from dataclasses import replace
+
+    from core.diffusion.sampler import sample_guided
+    from core.generate.models import load_models
+
+    models = load_models("sit", str(distilled_dir))
+    model, plan = models.sampler(replace(models.settings, distilled_steps=1, steps=3))
+    cond = conditions_from_shard(tiny_shard(), [1])
+    run = [sample_guided(model, cond, plan, cfg=ClassifierFreeGuidance(2.0), num_samples=2,
+                         generator=torch.Generator().manual_seed(5)).states for _ in range(2)]
+    assert torch.isfinite(run[0]).all() and torch.equal(run[0], run[1])
+    plain = sample_guided(model, cond, plan, num_samples=2, generator=torch.Generator().manual_seed(5)).states
+    assert not torch.allclose(run[0], plain)  # the unconditional pass took part
