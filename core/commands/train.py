@@ -183,19 +183,16 @@ def _train_cvae(args: argparse.Namespace, shard, dist_info) -> int:
 def _distill(args: argparse.Namespace, shard, dist_info) -> int:
     """The teacher folder's denoiser distilled to half its plan's steps, saved as
     ``denoiser_distilled`` with the student's timesteps (its sampling plan)."""
-    from core.diffusion.schedule import SamplingPlan
     from core.diffusion.weights import load_denoiser, load_schedule, save_distilled_denoiser
     from core.errors import InputError
     from core.factory.training.distillation import DistillConfig, distill_denoiser
     from core.factory.training.loop import TrainConfig
-    from core.generate.settings import GenerationSettings
 
     if args.teacher is None:
         raise InputError("distilling needs --teacher (a weights folder with denoiser.pt and defaults.json)")
     teacher, schedule = load_denoiser(args.teacher), load_schedule(args.teacher)
-    steps = args.teacher_steps or GenerationSettings.read(args.teacher).steps
     config = DistillConfig(
-        SamplingPlan.ddim(schedule, steps=steps).timesteps,
+        _teacher_plan(args.teacher, schedule, args.teacher_steps),
         TrainConfig(steps=args.steps, batch_size=args.batch, lr=args.lr or 5e-5, seed=args.seed,
                     checkpoint_every=args.checkpoint_every, threads=args.threads, device=args.device))
     if dist_info.is_main:
@@ -206,3 +203,23 @@ def _distill(args: argparse.Namespace, shard, dist_info) -> int:
         for folder in filter(None, (args.out, args.weights_dir)):
             save_distilled_denoiser(folder, student, schedule, config, args.teacher, args.name or "denoiser_distilled")
     return 0
+
+
+def _teacher_plan(folder, schedule, steps: int | None) -> tuple[int, ...]:
+    """The teacher's DDIM plan a distillation halves: ``steps`` evenly spaced where given;
+    else, for a folder that already samples a distilled plan, the teacher's plan its
+    student recorded (its ``defaults.json`` steps then count the distilled plan's); else
+    its ``defaults.json`` steps."""
+    from core.diffusion.schedule import SamplingPlan
+    from core.diffusion.weights import load_distilled_teacher_timesteps
+    from core.generate.models import DISTILLED
+    from core.generate.settings import GenerationSettings
+
+    if steps:
+        return SamplingPlan.ddim(schedule, steps=steps).timesteps
+    settings = GenerationSettings.read(folder)
+    if settings.distilled and (Path(folder) / f"{DISTILLED}.json").exists():
+        recorded = load_distilled_teacher_timesteps(folder, DISTILLED)
+        if recorded:
+            return recorded
+    return SamplingPlan.ddim(schedule, steps=settings.steps).timesteps

@@ -251,3 +251,18 @@ def test_the_stepwise_plan_runs_with_classifier_free_guidance(distilled_dir):
     assert torch.isfinite(run[0]).all() and torch.equal(run[0], run[1])
     plain = sample_guided(model, cond, plan, num_samples=2, generator=torch.Generator().manual_seed(5)).states
     assert not torch.allclose(run[0], plain)  # the unconditional pass took part
+
+
+def test_distilling_again_from_a_folder_on_its_distilled_plan_halves_the_teachers_own_plan(distilled_dir, tmp_path):
+    from core.cli import main
+
+    data = tmp_path / "data" / "train"
+    data.mkdir(parents=True)
+    tiny_shard().save(data / "shard-00000.npz")
+    # as shipped: defaults.json counts the distilled plan's 3 steps, not the teacher's 4
+    (distilled_dir / "defaults.json").write_text(json.dumps({"steps": 3, "distilled": True, "distilled_steps": 1}))
+    code = main(["train", "distill", "--action", "sit", "--data", str(data), "--teacher", str(distilled_dir),
+                 "--out", str(tmp_path / "again"), "--steps", "1", "--batch", "4"])
+    assert code == 0
+    assert json.loads((tmp_path / "again" / "distill_denoiser.json").read_text())["teacher_timesteps"] == list(TEACHER_PLAN)
+    assert load_distilled_timesteps(tmp_path / "again") == (999, 333)
