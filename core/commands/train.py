@@ -183,7 +183,7 @@ def _train_cvae(args: argparse.Namespace, shard, dist_info) -> int:
 def _distill(args: argparse.Namespace, shard, dist_info) -> int:
     """The teacher folder's denoiser distilled to half its plan's steps, saved as
     ``denoiser_distilled`` with the student's timesteps (its sampling plan)."""
-    from core.diffusion.weights import load_denoiser, load_schedule, save_distilled_denoiser
+    from core.diffusion.weights import DISTILLED, load_denoiser, load_schedule, save_distilled_denoiser
     from core.errors import InputError
     from core.factory.training.distillation import DistillConfig, distill_denoiser
     from core.factory.training.loop import TrainConfig
@@ -201,7 +201,7 @@ def _distill(args: argparse.Namespace, shard, dist_info) -> int:
     student, _ = distill_denoiser(shard, teacher, schedule, config, args.out, dist_info=dist_info)
     if dist_info.is_main:
         for folder in filter(None, (args.out, args.weights_dir)):
-            save_distilled_denoiser(folder, student, schedule, config, args.teacher, args.name or "denoiser_distilled")
+            save_distilled_denoiser(folder, student, schedule, config, args.teacher, args.name or DISTILLED)
     return 0
 
 
@@ -211,8 +211,7 @@ def _teacher_plan(folder, schedule, steps: int | None) -> tuple[int, ...]:
     student recorded (its ``defaults.json`` steps then count the distilled plan's); else
     its ``defaults.json`` steps."""
     from core.diffusion.schedule import SamplingPlan
-    from core.diffusion.weights import load_distilled_teacher_timesteps
-    from core.generate.models import DISTILLED
+    from core.diffusion.weights import DISTILLED, load_distilled_teacher_timesteps
     from core.generate.settings import GenerationSettings
 
     if steps:

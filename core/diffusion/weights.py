@@ -14,7 +14,10 @@ from dataclasses import asdict
 from core.diffusion.denoiser import Denoiser, DenoiserConfig
 from core.diffusion.schedule import NoiseSchedule
 from core.errors import WeightsError
-from core.weights_store import load_module, read_metadata, recorded_sha256, save_component
+from core.weights_store import load_module, read_metadata, recorded_sha256, save_component, sha256_file
+
+#: the distilled denoiser's name in a weights folder (``python -m core train distill``)
+DISTILLED = "denoiser_distilled"
 
 
 def save_denoiser(directory: str | os.PathLike, model: Denoiser, schedule: NoiseSchedule, name: str = "denoiser"):
@@ -25,11 +28,9 @@ def save_denoiser(directory: str | os.PathLike, model: Denoiser, schedule: Noise
 
 
 def save_distilled_denoiser(directory: str | os.PathLike, model: Denoiser, schedule: NoiseSchedule, config,
-                            teacher_folder: str | os.PathLike, name: str = "denoiser_distilled"):
+                            teacher_folder: str | os.PathLike, name: str = DISTILLED):
     """Write a distilled denoiser with the timesteps it was distilled for (its sampling
     plan: it is only trained at those) and the teacher it copies (its hash and plan)."""
-    from core.weights_store import sha256_file
-
     teacher = {"sha256": sha256_file(os.path.join(teacher_folder, "denoiser.pt")),
                "timesteps": list(config.teacher_timesteps)}
     return save_component(directory, name, model, "denoiser", model.config,
@@ -41,7 +42,7 @@ def load_denoiser(directory: str | os.PathLike, name: str = "denoiser") -> Denoi
     return load_module(directory, name, "denoiser", "a denoiser", lambda config: Denoiser(DenoiserConfig(**config)))
 
 
-def load_distilled_timesteps(directory: str | os.PathLike, name: str = "denoiser_distilled",
+def load_distilled_timesteps(directory: str | os.PathLike, name: str = DISTILLED,
                              teacher: str = "denoiser") -> tuple[int, ...]:
     """The timesteps a distilled denoiser was distilled for (descending): its sampling plan.
     WeightsError where it was distilled from another denoiser than the folder's ``teacher``
@@ -63,7 +64,7 @@ def load_distilled_timesteps(directory: str | os.PathLike, name: str = "denoiser
     return ts
 
 
-def load_distilled_teacher_timesteps(directory: str | os.PathLike, name: str = "denoiser_distilled") -> tuple[int, ...]:
+def load_distilled_teacher_timesteps(directory: str | os.PathLike, name: str = DISTILLED) -> tuple[int, ...]:
     """The teacher's plan a distilled denoiser halves (empty where its file does not say)."""
     try:
         return tuple(int(t) for t in (read_metadata(directory, name).get("distilled_from") or {}).get("timesteps", ()))

@@ -13,8 +13,8 @@ from core.diffusion.denoiser import Denoiser
 from core.diffusion.schedule import NoiseSchedule, SamplingPlan
 from core.diffusion.start_pose import StartPose, load_start_pose
 from core.diffusion.stepwise import StepwiseDenoiser
-from core.diffusion.weights import (load_denoiser, load_distilled_teacher_timesteps, load_distilled_timesteps,
-                                    load_schedule)
+from core.diffusion.weights import (DISTILLED, load_denoiser, load_distilled_teacher_timesteps,
+                                    load_distilled_timesteps, load_schedule)
 from core.errors import InputError
 from core.field.weights import load_field
 from core.generate.settings import GenerationSettings
@@ -26,8 +26,6 @@ ACTIONS = ("sit", "lift")
 #: lift weights fine-tuned on raised boxes too; floor objects keep ``lift`` (each where its
 #: model card's per-kind table says it is better)
 RAISED_LIFT = "lift_raised"
-#: the distilled denoiser's name in a weights folder (``python -m core train distill``)
-DISTILLED = "denoiser_distilled"
 
 
 @dataclass(frozen=True)
