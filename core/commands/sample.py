@@ -94,13 +94,21 @@ def candidate_joints(result, finish_all: bool = False) -> np.ndarray:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from core import threads
+    from core.collector import QuietStartUp
 
     check_outputs(args)
+    with QuietStartUp() as start_up:  # no collector passes over what the imports create (0.2 s)
+        return _sample(args, start_up)
+
+
+def _sample(args: argparse.Namespace, start_up) -> int:
+    from core import threads
+
     threads.apply_policy()  # imports torch: after the cheap checks
     from core.generate import GenerationRequest, generate_interaction
     from core.motion.motion import save_motion_npz
 
+    start_up.done()
     vertices, faces = load_mesh(args.mesh)
     request = GenerationRequest(
         action=args.action, vertices=vertices, faces=faces,

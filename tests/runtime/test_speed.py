@@ -6,6 +6,7 @@ front door."""
 
 from __future__ import annotations
 
+import gc
 import os
 import subprocess
 import sys
@@ -182,3 +183,62 @@ def test_the_front_door_imports_only_what_the_command_needs():
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, env=env, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "NO-TORCH False"
+
+
+def test_quiet_start_up_keeps_the_collector_off_until_done_and_hands_back_what_it_froze():
+    from core.collector import QuietStartUp
+
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    with QuietStartUp() as start_up:
+        assert not gc.isenabled()
+        kept = [[i] for i in range(1000)]  # long-lived objects the "imports" create
+        start_up.done()
+        assert gc.isenabled() and gc.get_freeze_count() >= len(kept)
+        start_up.done()  # a second call changes nothing
+        assert gc.isenabled()
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    gc.disable()
+    try:  # a caller that runs without the collector keeps running without it
+        with QuietStartUp() as start_up:
+            start_up.done()
+            assert not gc.isenabled()
+        assert not gc.isenabled() and gc.get_freeze_count() == 0
+    finally:
+        gc.enable()
+    with pytest.raises(KeyError):  # an error inside leaves the collector as it was too
+        with QuietStartUp():
+            raise KeyError("x")
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+
+
+def test_the_sample_command_imports_without_collector_passes(tmp_path):
+    """``python -m core sample``: no full collection from the moment torch starts loading
+    until the imports are done (the 0.2 s issue 18 measured), and the collector back on,
+    over a frozen start-up, for the generation."""
+    import trimesh
+
+    box = trimesh.creation.box(extents=(0.45, 0.45, 0.45))
+    box.apply_translation([0.0, 0.0, 0.225])
+    box.export(tmp_path / "stool.obj")
+    code = ("import gc, sys, runpy\n"
+            "full = []\n"
+            "gc.callbacks.append(lambda phase, info: phase == 'stop' and info['generation'] == 2 and "
+            "'torch' in sys.modules and gc.get_freeze_count() == 0 and full.append(1))\n"
+            "from core.collector import QuietStartUp\n"
+            "original = QuietStartUp.done\n"
+            "def done(self):\n"
+            "    original(self)\n"
+            "    print('ON' if gc.isenabled() else 'OFF', 'FROZEN' if gc.get_freeze_count() > 100000 else 'THAWED',\n"
+            "          'torch' in sys.modules and 'core.generate.path' in sys.modules)\n"
+            "QuietStartUp.done = done\n"
+            f"sys.argv = ['core', 'sample', '--action', 'sit', '--mesh', {str(tmp_path / 'stool.obj')!r}, "
+            f"'--samples', '2', '--out', {str(tmp_path / 'm.npz')!r}]\n"
+            "import core.cli\n"
+            "code = core.cli.main()\n"
+            "print('FULL', len(full), code)\n")
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    assert "ON FROZEN True" in lines, lines
+    assert lines[-1] == "FULL 0 0", lines

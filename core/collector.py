@@ -1,0 +1,44 @@
+"""Python's cyclic garbage collector, kept out of a command's start-up (issue 18).
+
+Importing torch and core leaves about a million objects alive, all of them for the life
+of the process. While they are created the collector runs its passes anyway: in ``python
+-m core sample`` 381 young, 35 middle and 3 full passes, 0.20 s of the command's 2.5 s on
+the 2-core development machine, which free nothing. :class:`QuietStartUp` turns the
+collector off for the imports; when they are done it moves what they left alive into
+the permanent generation (``gc.freeze``), so the passes that run during the work scan
+only what the work allocates. Reference counting frees as before; only cycles wait, and
+nothing the imports leave behind is garbage. On leaving, the collector is as it was and
+what was frozen is handed back to it (a caller in the same process, such as a test that
+runs the command, keeps its usual collector)."""
+
+from __future__ import annotations
+
+import gc
+
+
+class QuietStartUp:
+    """``with QuietStartUp() as start_up: <imports>; start_up.done(); <work>``.
+
+    The collector is off until :meth:`done` (or the end of the block); ``done`` freezes
+    what is alive and turns the collector back on (when it was on before)."""
+
+    def __enter__(self) -> "QuietStartUp":
+        self._was_enabled = gc.isenabled()
+        self._was_frozen = gc.get_freeze_count()
+        self._frozen = False
+        gc.disable()
+        return self
+
+    def done(self) -> None:
+        if self._frozen:
+            return
+        self._frozen = True
+        gc.freeze()
+        if self._was_enabled:
+            gc.enable()
+
+    def __exit__(self, *exc) -> None:
+        if self._frozen and self._was_frozen == 0:
+            gc.unfreeze()   # back to the oldest generation: collected again from now on
+        if self._was_enabled:
+            gc.enable()

@@ -1,0 +1,95 @@
+"""The command line's wall time (issue 18): ``python -m core sample`` end to end, run
+after run, alternated in each round with a bare ``import torch`` (ended the same way,
+``os._exit``, so neither pays the interpreter's teardown of torch).
+
+    .venv/bin/python tools/bench_cli.py [--runs 10] [--action sit] [--mesh FILE]
+        [--tree DIR ...]
+
+Prints, per tree (default: this checkout), the median, fastest and slowest wall of the
+command, and "own": each run less its round's torch import, the part of the wall that is
+the command's own (its imports, loading the weights, generating, writing). On this
+machine torch's import alone swings from 1.3 to 3.4 s within minutes, so only rows from
+the same run compare. ``--tree`` runs other checkouts (each its own ``core``, this
+interpreter) in the same rounds: before-and-after tables. The mesh defaults to a
+45 cm stool written to a temporary folder. The load average is printed before and after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+TORCH_ONLY = "import torch, os; os._exit(0)"
+
+
+def write_stool(folder: Path) -> Path:
+    """A 45 cm cube standing on the floor, as an OBJ (no trimesh: the tool runs anywhere
+    core does)."""
+    h = 0.45
+    corners = [(x, y, z) for z in (0.0, h) for y in (-h / 2, h / 2) for x in (-h / 2, h / 2)]
+    quads = [(1, 3, 4, 2), (5, 6, 8, 7), (1, 2, 6, 5), (3, 7, 8, 4), (1, 5, 7, 3), (2, 4, 8, 6)]
+    lines = [f"v {x} {y} {z}" for x, y, z in corners]
+    lines += [f"f {a} {b} {c}\nf {a} {c} {d}" for a, b, c, d in quads]
+    path = folder / "stool.obj"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def timed(cmd: list[str], cwd: Path, env: dict) -> float:
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if done.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} in {cwd} failed ({done.returncode}):\n{done.stderr}")
+    return wall
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser()
+    p.add_argument("--runs", type=int, default=10)
+    p.add_argument("--action", choices=("sit", "lift"), default="sit")
+    p.add_argument("--mesh", type=Path, default=None, help="default: a 45 cm stool")
+    p.add_argument("--tree", type=Path, action="append", default=[], help="a checkout to run (default: this one)")
+    args = p.parse_args(argv)
+    trees = [t.resolve() for t in args.tree] or [REPO]
+    print(f"load before {os.getloadavg()[0]:.2f}; {args.runs} rounds, each: "
+          + ", ".join([str(t) for t in trees] + ["import torch"]))
+    walls = {t: [] for t in trees}
+    own = {t: [] for t in trees}
+    torch_walls = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        mesh = args.mesh.resolve() if args.mesh else write_stool(tmp)
+        for _ in range(args.runs):
+            torch_wall = timed([sys.executable, "-c", TORCH_ONLY], tmp, dict(os.environ))
+            torch_walls.append(torch_wall)
+            for tree in trees:
+                env = dict(os.environ, PYTHONPATH=str(tree))
+                cmd = [sys.executable, "-m", "core", "sample", "--action", args.action, "--mesh", str(mesh),
+                       "--samples", "10", "--seed", "0", "--out", str(tmp / "motion.npz")]
+                wall = timed(cmd, tree, env)
+                walls[tree].append(wall)
+                own[tree].append(wall - torch_wall)
+    print(f"load after {os.getloadavg()[0]:.2f}")
+    print(f"{'':40s}{'median':>8s}{'fastest':>9s}{'slowest':>9s}{'own (median)':>14s}")
+    for tree in trees:
+        w = walls[tree]
+        print(f"{'python -m core sample ' + tree.name:40s}{statistics.median(w):8.2f}{min(w):9.2f}{max(w):9.2f}"
+              f"{statistics.median(own[tree]):14.2f}")
+    print(f"{'import torch alone':40s}{statistics.median(torch_walls):8.2f}{min(torch_walls):9.2f}"
+          f"{max(torch_walls):9.2f}")
+    for tree in trees:
+        print(f"  {tree.name}: " + " ".join(f"{x:.2f}" for x in walls[tree]))
+    print("  import torch: " + " ".join(f"{x:.2f}" for x in torch_walls))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
