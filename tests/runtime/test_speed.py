@@ -242,3 +242,21 @@ def test_the_sample_command_imports_without_collector_passes(tmp_path):
     lines = out.stdout.strip().splitlines()
     assert "ON FROZEN True" in lines, lines
     assert lines[-1] == "FULL 0 0", lines
+
+
+def test_the_cli_benchmarks_stool_is_a_closed_45_cm_cube_on_the_floor(tmp_path):
+    import trimesh
+
+    sys.path.insert(0, str(REPO / "tools"))
+    try:
+        from bench_cli import write_stool
+    finally:
+        sys.path.remove(str(REPO / "tools"))
+    from core.commands.sample import load_mesh
+
+    vertices, faces = load_mesh(write_stool(tmp_path))
+    assert vertices.shape == (8, 3) and faces.shape == (12, 3)
+    np.testing.assert_allclose(vertices.min(0), [-0.225, -0.225, 0.0])
+    np.testing.assert_allclose(vertices.max(0), [0.225, 0.225, 0.45])
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    assert mesh.is_watertight and mesh.volume == pytest.approx(0.45 ** 3)   # outward-facing
