@@ -179,10 +179,17 @@ def test_the_front_door_imports_only_what_the_command_needs():
             "try:\n    runpy.run_module('core', run_name='__main__')\n"
             "except SystemExit:\n    pass\n"
             "print('TORCH' if 'torch' in sys.modules else 'NO-TORCH', 'core.factory' in sys.modules)\n")
+    assert fresh_python(code)[-1] == "NO-TORCH False"
+
+
+def fresh_python(code: str, timeout: float = 120) -> list[str]:
+    """The stdout lines of ``code`` run in a new interpreter in the repository (OpenMP's
+    wait policy left to core, as on a user's machine); its failure fails the test."""
     env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
-    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, env=env, timeout=120)
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, env=env,
+                         timeout=timeout)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip().splitlines()[-1] == "NO-TORCH False"
+    return out.stdout.strip().splitlines()
 
 
 def test_quiet_start_up_keeps_the_collector_off_until_done_and_hands_back_what_it_froze():
@@ -236,10 +243,7 @@ def test_the_sample_command_imports_without_collector_passes(tmp_path):
             "import core.cli\n"
             "code = core.cli.main()\n"
             "print('FULL', len(full), code)\n")
-    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
-    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, env=env, timeout=300)
-    assert out.returncode == 0, out.stderr
-    lines = out.stdout.strip().splitlines()
+    lines = fresh_python(code, timeout=300)
     assert "ON FROZEN True" in lines, lines
     assert lines[-1] == "FULL 0 0", lines
 
