@@ -1,15 +1,19 @@
 """Python's cyclic garbage collector, kept out of a command's start-up (issue 18).
 
-Importing torch and core leaves about a million objects alive, all of them for the life
-of the process. While they are created the collector runs its passes anyway: in ``python
--m core sample`` 381 young, 35 middle and 3 full passes, 0.20 s of the command's 2.5 s on
-the 2-core development machine, which free nothing. :class:`QuietStartUp` turns the
-collector off for the imports; when they are done it moves what they left alive into
-the permanent generation (``gc.freeze``), so the passes that run during the work scan
-only what the work allocates. Reference counting frees as before; only cycles wait, and
-nothing the imports leave behind is garbage. On leaving, the collector is as it was and
-what was frozen is handed back to it (a caller in the same process, such as a test that
-runs the command, keeps its usual collector)."""
+Importing torch and core creates about 280,000 objects the collector tracks, 190,000 of
+them alive for the life of the process. While they are created the collector runs its
+passes anyway: in ``python -m core sample`` 381 young, 35 middle and 3 full passes, 0.20 s
+of the command's 2.5 s on the 2-core development machine. :class:`QuietStartUp` turns the
+collector off for the imports; when they are done it moves everything tracked into the
+permanent generation (``gc.freeze``), so the passes that run during the work scan only
+what the work allocates. Reference counting frees as before; what waits is the cycles
+the imports dropped (90,000 small objects, about 1 MB) until the block ends. On leaving,
+the collector is as it was and what was frozen is handed back to it (a caller in the
+same process, such as a test that runs the command, keeps its usual collector).
+
+Measured and left alone: the add-on's first import of torch inside Blender. Turning the
+collector off for that import alone saves nothing (the passes come due just after), and
+freezing Blender's own objects for good is not this extension's call."""
 
 from __future__ import annotations
 
