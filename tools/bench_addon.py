@@ -5,7 +5,9 @@
 Prints, one line each:
 
 1. enabling the extension: ``import bpy``, then ``import nifty_blender`` +
-   ``register()``, in a fresh process, and whether torch or core got imported by it;
+   ``register()``, in a fresh process, and whether torch or core got imported by it:
+   the first time (a fresh copy of the add-on, its source compiled, nothing written) and
+   at every later start (Python's bytecode cache, written by a first start, read);
 2. Generate Sit with the panel's defaults (10 candidates, 10 steps) on the NIFTY
    character and a library chair: the first press (loads torch and the weights) and a
    second one;
@@ -71,7 +73,7 @@ _ENABLE = (
     "t = time.perf_counter()\n"
     "import bpy\n"
     "t_bpy = time.perf_counter() - t\n"
-    f"sys.path.insert(0, {str(REPO)!r})\n"
+    "sys.path.insert(0, {repo!r})\n"
     "t = time.perf_counter()\n"
     "import nifty_blender\n"
     "nifty_blender.register()\n"
@@ -82,15 +84,36 @@ _ENABLE = (
 )
 
 
-def enable_figures() -> dict:
-    out = subprocess.run([sys.executable, "-c", _ENABLE], capture_output=True, text=True, timeout=300)
+def _enable_once(repo: Path, write_bytecode: bool) -> tuple:
+    env = dict(os.environ)
+    if write_bytecode:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+    else:
+        env["PYTHONDONTWRITEBYTECODE"] = "1"
+    out = subprocess.run([sys.executable, "-c", _ENABLE.format(repo=str(repo))], capture_output=True, text=True,
+                         timeout=300, env=env)
     if out.returncode != 0:
         raise RuntimeError(out.stderr[-2000:])
     import ast
 
-    t_bpy, t_reg, torch_loaded, core_loaded = ast.literal_eval(out.stdout.strip().splitlines()[-1])
-    return {"import_bpy_s": round(t_bpy, 3), "register_s": round(t_reg, 4), "torch_imported": torch_loaded,
-            "core_imported": core_loaded}
+    return ast.literal_eval(out.stdout.strip().splitlines()[-1])
+
+
+def enable_figures() -> dict:
+    """Enabling, the first time (a fresh copy of the add-on: every module compiled from
+    source, nothing written) and at a later start (the bytecode cache a first start wrote,
+    as Python keeps it unless told not to)."""
+    import shutil
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        shutil.copytree(REPO / "nifty_blender", Path(tmp) / "nifty_blender",
+                        ignore=shutil.ignore_patterns("__pycache__"))
+        t_bpy, t_first, torch_loaded, core_loaded = _enable_once(Path(tmp), write_bytecode=False)
+        _enable_once(Path(tmp), write_bytecode=True)   # the first start that writes the cache
+        _, t_later, _, _ = _enable_once(Path(tmp), write_bytecode=False)
+    return {"import_bpy_s": round(t_bpy, 3), "register_s": round(t_first, 4), "register_cached_s": round(t_later, 4),
+            "torch_imported": torch_loaded, "core_imported": core_loaded}
 
 
 def _generate_sit(bpy) -> float:
@@ -148,7 +171,8 @@ def main(argv=None) -> int:
     figures = {"omp_num_threads": os.environ.get("OMP_NUM_THREADS"), "cpu_count": os.cpu_count()}
 
     figures["enable"] = e = enable_figures()
-    print(f"enable: import bpy {e['import_bpy_s']:.2f} s; import nifty_blender + register() {e['register_s'] * 1000:.0f} ms; "
+    print(f"enable: import bpy {e['import_bpy_s']:.2f} s; import nifty_blender + register() {e['register_s'] * 1000:.0f} ms "
+          f"the first time, {e['register_cached_s'] * 1000:.0f} ms at a later start (the bytecode cache); "
           f"torch imported: {e['torch_imported']}, core imported: {e['core_imported']}", flush=True)
 
     import bpy

@@ -3,7 +3,7 @@ after run, alternated in each round with a bare ``import torch`` (ended the same
 ``os._exit``, so neither pays the interpreter's teardown of torch).
 
     .venv/bin/python tools/bench_cli.py [--runs 10] [--action sit] [--mesh FILE]
-        [--tree DIR ...]
+        [--tree DIR ...] [--no-bytecode-cache]
 
 Prints, per tree (default: this checkout), the median, fastest and slowest wall of the
 command, and "own": each run less its round's torch import, the part of the wall that is
@@ -12,12 +12,21 @@ machine torch's import alone swings from 1.3 to 3.4 s within minutes, so only ro
 the same run compare. ``--tree`` runs other checkouts (each its own ``core``, this
 interpreter) in the same rounds: before-and-after tables. The mesh defaults to a
 45 cm stool written to a temporary folder. The load average is printed before and after.
+
+Python's bytecode cache: by default the command runs as it does on a user's machine from
+its second run on, with core's compiled modules cached (a first, untimed run per tree
+writes them to the tree's ``__pycache__`` folders, even where ``PYTHONDONTWRITEBYTECODE``
+is set, as on the development machine). ``--no-bytecode-cache`` runs a copy of each
+tree's ``core`` with nothing cached and nothing written: every run compiles core's
+modules from source (0.07 s more on the development machine), as every run there did
+before this option (``PYTHONDONTWRITEBYTECODE=1`` is set in its environment).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -51,32 +60,50 @@ def timed(cmd: list[str], cwd: Path, env: dict) -> float:
     return wall
 
 
+def _prepared(tree: Path, scratch: Path, no_cache: bool) -> tuple[Path, dict]:
+    """(the folder to run in, the environment) for a tree: the tree itself, its bytecode
+    written; or, with ``no_cache``, a fresh copy of its core that nothing is written to."""
+    env = dict(os.environ)
+    if not no_cache:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPATH"] = str(tree)
+        return tree, env
+    shutil.copytree(tree / "core", scratch / "core", ignore=shutil.ignore_patterns("__pycache__"))
+    env.update(PYTHONDONTWRITEBYTECODE="1", PYTHONPATH=str(scratch))
+    return scratch, env
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--runs", type=int, default=10)
     p.add_argument("--action", choices=("sit", "lift"), default="sit")
     p.add_argument("--mesh", type=Path, default=None, help="default: a 45 cm stool")
     p.add_argument("--tree", type=Path, action="append", default=[], help="a checkout to run (default: this one)")
+    p.add_argument("--no-bytecode-cache", action="store_true",
+                   help="compile core's modules on every run (a fresh copy of core, nothing written)")
     args = p.parse_args(argv)
     trees = [t.resolve() for t in args.tree] or [REPO]
     print(f"load before {os.getloadavg()[0]:.2f}; {args.runs} rounds, each: "
-          + ", ".join([str(t) for t in trees] + ["import torch"]))
+          + ", ".join([str(t) for t in trees] + ["import torch"])
+          + ("; core compiled on every run" if args.no_bytecode_cache else "; core's bytecode cached"))
     walls = {t: [] for t in trees}
     own = {t: [] for t in trees}
     torch_walls = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         mesh = args.mesh.resolve() if args.mesh else write_stool(tmp)
-        for _ in range(args.runs):
+        runs_in = {tree: _prepared(tree, tmp / f"tree{i}", args.no_bytecode_cache) for i, tree in enumerate(trees)}
+        for round_ in range(-1, args.runs):   # round -1 is untimed: it writes the bytecode cache, warms the disk's
             torch_wall = timed([sys.executable, "-c", TORCH_ONLY], tmp, dict(os.environ))
-            torch_walls.append(torch_wall)
             for tree in trees:
-                env = dict(os.environ, PYTHONPATH=str(tree))
                 cmd = [sys.executable, "-m", "core", "sample", "--action", args.action, "--mesh", str(mesh),
                        "--samples", "10", "--seed", "0", "--out", str(tmp / "motion.npz")]
-                wall = timed(cmd, tree, env)
-                walls[tree].append(wall)
-                own[tree].append(wall - torch_wall)
+                wall = timed(cmd, runs_in[tree][0], runs_in[tree][1])
+                if round_ >= 0:
+                    walls[tree].append(wall)
+                    own[tree].append(wall - torch_wall)
+            if round_ >= 0:
+                torch_walls.append(torch_wall)
     print(f"load after {os.getloadavg()[0]:.2f}")
     print(f"{'':40s}{'median':>8s}{'fastest':>9s}{'slowest':>9s}{'own (median)':>14s}")
     for tree in trees:
