@@ -26,6 +26,11 @@ setup() {
         rm -f .venv/.installed-*
         touch "$stamp"
     fi
+    # pip compiles what it installs, not the sources of an editable install: compile
+    # core's and the add-on's here (0.4 s once, then only what changed), so that every
+    # run reads Python's bytecode cache even where PYTHONDONTWRITEBYTECODE is set
+    # (compiling core costs python -m core sample 0.07 s a run; issue 18)
+    .venv/bin/python -m compileall -q core nifty_blender
 }
 
 # The Blender 5.0 smoke test's own venv: the same pinned core dependencies as .venv
