@@ -29,8 +29,10 @@ setup() {
     # pip compiles what it installs, not the sources of an editable install: compile
     # core's and the add-on's here (0.4 s once, then only what changed), so that every
     # run reads Python's bytecode cache even where PYTHONDONTWRITEBYTECODE is set
-    # (compiling core costs python -m core sample 0.07 s a run; issue 18)
-    .venv/bin/python -m compileall -q core nifty_blender
+    # (compiling core costs python -m core sample 0.07 s a run; issue 18). Not fatal: a
+    # read-only checkout, or a file that does not compile, is the tests' to report
+    .venv/bin/python -m compileall -q core nifty_blender >&2 \
+        || echo "nifty.sh: could not compile all of core and nifty_blender; continuing (they compile as they import)" >&2
 }
 
 # The Blender 5.0 smoke test's own venv: the same pinned core dependencies as .venv

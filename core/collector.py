@@ -24,11 +24,13 @@ class QuietStartUp:
     """``with QuietStartUp() as start_up: <imports>; start_up.done(); <work>``.
 
     The collector is off until :meth:`done` (or the end of the block); ``done`` freezes
-    what is alive and turns the collector back on (when it was on before)."""
+    what is alive and turns the collector back on (when it was on before). Where objects
+    were frozen already (someone else's ``gc.freeze``, or an outer block), ``done`` freezes
+    nothing: Python cannot hand back part of the permanent generation."""
 
     def __enter__(self) -> "QuietStartUp":
         self._was_enabled = gc.isenabled()
-        self._was_frozen = gc.get_freeze_count()
+        self._may_freeze = gc.get_freeze_count() == 0
         self._frozen = False
         gc.disable()
         return self
@@ -37,12 +39,15 @@ class QuietStartUp:
         if self._frozen:
             return
         self._frozen = True
-        gc.freeze()
+        if self._may_freeze:
+            gc.freeze()
         if self._was_enabled:
             gc.enable()
 
     def __exit__(self, *exc) -> None:
-        if self._frozen and self._was_frozen == 0:
+        if self._frozen and self._may_freeze:
             gc.unfreeze()   # back to the oldest generation: collected again from now on
         if self._was_enabled:
             gc.enable()
+        else:
+            gc.disable()   # as the caller had it, whatever the block did

@@ -82,7 +82,9 @@ def main(argv=None) -> int:
     p.add_argument("--no-bytecode-cache", action="store_true",
                    help="compile core's modules on every run (a fresh copy of core, nothing written)")
     args = p.parse_args(argv)
-    trees = [t.resolve() for t in args.tree] or [REPO]
+    if args.runs < 1:
+        p.error("--runs must be at least 1")
+    trees = list(dict.fromkeys(t.resolve() for t in args.tree)) or [REPO]   # each tree once, in order
     print(f"load before {os.getloadavg()[0]:.2f}; {args.runs} rounds, each: "
           + ", ".join([str(t) for t in trees] + ["import torch"])
           + ("; core compiled on every run" if args.no_bytecode_cache else "; core's bytecode cached"))
@@ -93,27 +95,32 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         mesh = args.mesh.resolve() if args.mesh else write_stool(tmp)
         runs_in = {tree: _prepared(tree, tmp / f"tree{i}", args.no_bytecode_cache) for i, tree in enumerate(trees)}
+        cmd = [sys.executable, "-m", "core", "sample", "--action", args.action, "--mesh", str(mesh),
+               "--samples", "10", "--seed", "0", "--out", str(tmp / "motion.npz")]
         for round_ in range(-1, args.runs):   # round -1 is untimed: it writes the bytecode cache, warms the disk's
-            torch_wall = timed([sys.executable, "-c", TORCH_ONLY], tmp, dict(os.environ))
-            for tree in trees:
-                cmd = [sys.executable, "-m", "core", "sample", "--action", args.action, "--mesh", str(mesh),
-                       "--samples", "10", "--seed", "0", "--out", str(tmp / "motion.npz")]
-                wall = timed(cmd, runs_in[tree][0], runs_in[tree][1])
-                if round_ >= 0:
-                    walls[tree].append(wall)
-                    own[tree].append(wall - torch_wall)
+            # the order turns each round, so that no tree always runs right after torch alone
+            order = [None] + trees
+            order = order[round_ % len(order):] + order[:round_ % len(order)]
+            wall = {}
+            for tree in order:
+                wall[tree] = (timed([sys.executable, "-c", TORCH_ONLY], tmp, dict(os.environ)) if tree is None
+                              else timed(cmd, runs_in[tree][0], runs_in[tree][1]))
             if round_ >= 0:
-                torch_walls.append(torch_wall)
+                torch_walls.append(wall[None])
+                for tree in trees:
+                    walls[tree].append(wall[tree])
+                    own[tree].append(wall[tree] - wall[None])
     print(f"load after {os.getloadavg()[0]:.2f}")
     print(f"{'':40s}{'median':>8s}{'fastest':>9s}{'slowest':>9s}{'own (median)':>14s}")
+    label = {t: str(t) if [u.name for u in trees].count(t.name) > 1 else t.name for t in trees}
     for tree in trees:
         w = walls[tree]
-        print(f"{'python -m core sample ' + tree.name:40s}{statistics.median(w):8.2f}{min(w):9.2f}{max(w):9.2f}"
+        print(f"{'python -m core sample ' + label[tree]:40s}{statistics.median(w):8.2f}{min(w):9.2f}{max(w):9.2f}"
               f"{statistics.median(own[tree]):14.2f}")
     print(f"{'import torch alone':40s}{statistics.median(torch_walls):8.2f}{min(torch_walls):9.2f}"
           f"{max(torch_walls):9.2f}")
     for tree in trees:
-        print(f"  {tree.name}: " + " ".join(f"{x:.2f}" for x in walls[tree]))
+        print(f"  {label[tree]}: " + " ".join(f"{x:.2f}" for x in walls[tree]))
     print("  import torch: " + " ".join(f"{x:.2f}" for x in torch_walls))
     return 0
 

@@ -216,6 +216,33 @@ def test_quiet_start_up_keeps_the_collector_off_until_done_and_hands_back_what_i
         with QuietStartUp():
             raise KeyError("x")
     assert gc.isenabled() and gc.get_freeze_count() == 0
+    gc.disable()
+    try:  # ... and so does work that turns it on
+        with QuietStartUp():
+            gc.enable()
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+    # The freeze count moves a little as frozen objects die; the 1000 lists are the signal.
+    with QuietStartUp() as outer:  # nested: the inner block neither freezes nor thaws the outer's
+        outer.done()
+        frozen = gc.get_freeze_count()
+        with QuietStartUp() as inner:
+            inner_lists = [[i] for i in range(1000)]
+            inner.done()
+            assert gc.isenabled() and abs(gc.get_freeze_count() - frozen) < 500
+        assert gc.isenabled() and abs(gc.get_freeze_count() - frozen) < 500
+    assert gc.get_freeze_count() == 0
+    gc.freeze()
+    try:  # someone else's frozen objects: nothing more is frozen, nothing of theirs thawed
+        theirs = gc.get_freeze_count()
+        with QuietStartUp() as start_up:
+            more_lists = [[i] for i in range(1000)]
+            start_up.done()
+            assert gc.isenabled() and abs(gc.get_freeze_count() - theirs) < 500
+        assert abs(gc.get_freeze_count() - theirs) < 500
+    finally:
+        gc.unfreeze()
 
 
 def test_the_sample_command_imports_without_collector_passes(tmp_path):
