@@ -7,7 +7,9 @@ after run, alternated in each round with a bare ``import torch`` (ended the same
 
 Prints, per tree (default: this checkout), the median, fastest and slowest wall of the
 command, and "own": each run less its round's torch import, the part of the wall that is
-the command's own (its imports, loading the weights, generating, writing). On this
+the command's own (its imports, loading the weights, generating, writing; the bare import
+runs with the garbage collector on, the command's without, so "own" credits the command
+with that 0.1-0.2 s too). On this
 machine torch's import alone swings from 1.3 to 3.4 s within minutes, so only rows from
 the same run compare. ``--tree`` runs other checkouts (each its own ``core``, this
 interpreter) in the same rounds: before-and-after tables. The mesh defaults to a
