@@ -9,9 +9,8 @@ Prints, per tree (default: this checkout), the median, fastest and slowest wall 
 command, and "own": each run less its round's torch import, the part of the wall that is
 the command's own (its imports, loading the weights, generating, writing; the bare import
 runs with the garbage collector on, the command's without, so "own" credits the command
-with that 0.1-0.2 s too). On this
-machine torch's import alone swings from 1.3 to 3.4 s within minutes, so only rows from
-the same run compare. ``--tree`` runs other checkouts (each its own ``core``, this
+with that 0.1-0.2 s too). On the development machine torch's import alone swings from 1.3
+to 3.4 s within minutes, so only rows from the same run compare. ``--tree`` runs other checkouts (each its own ``core``, this
 interpreter) in the same rounds: before-and-after tables. The mesh defaults to a
 45 cm stool written to a temporary folder. The load average is printed before and after.
 
@@ -41,15 +40,13 @@ TORCH_ONLY = "import torch, os; os._exit(0)"
 
 
 def write_stool(folder: Path) -> Path:
-    """A 45 cm cube standing on the floor, as an OBJ (no trimesh: the tool runs anywhere
-    core does)."""
-    h = 0.45
-    corners = [(x, y, z) for z in (0.0, h) for y in (-h / 2, h / 2) for x in (-h / 2, h / 2)]
-    quads = [(1, 3, 4, 2), (5, 6, 8, 7), (1, 2, 6, 5), (3, 7, 8, 4), (1, 5, 7, 3), (2, 4, 8, 6)]
-    lines = [f"v {x} {y} {z}" for x, y, z in corners]
-    lines += [f"f {a} {b} {c}\nf {a} {c} {d}" for a, b, c, d in quads]
+    """A 45 cm cube standing on the floor, as an OBJ."""
+    import trimesh
+
+    box = trimesh.creation.box(extents=(0.45, 0.45, 0.45))
+    box.apply_translation([0.0, 0.0, 0.225])
     path = folder / "stool.obj"
-    path.write_text("\n".join(lines) + "\n")
+    box.export(path)
     return path
 
 
@@ -99,7 +96,7 @@ def main(argv=None) -> int:
         runs_in = {tree: _prepared(tree, tmp / f"tree{i}", args.no_bytecode_cache) for i, tree in enumerate(trees)}
         cmd = [sys.executable, "-m", "core", "sample", "--action", args.action, "--mesh", str(mesh),
                "--samples", "10", "--seed", "0", "--out", str(tmp / "motion.npz")]
-        for round_ in range(-1, args.runs):   # round -1 is untimed: it writes the bytecode cache, warms the disk's
+        for round_ in range(-1, args.runs):   # round -1 is untimed: it writes any bytecode cache, warms the disk's
             # the order turns each round, so that no tree always runs right after torch alone
             order = [None] + trees
             order = order[round_ % len(order):] + order[:round_ % len(order)]
